@@ -1,0 +1,125 @@
+"""The LQG central controller (paper, Sec. 3.1; ALGORITHM.md, "Central controller").
+
+Band-limited reference model Sigma_b (eq. 3), augmented model Sigma (eq. 4), state feedback
+F = -K_lqr and the one-step *predictor* Kalman gain L_p. The observer is
+    x^(k+1) = A~ x^(k) + B~ u(k) + L_p (y(k) - C~ x^(k)),
+which is the paper's eq. (5) with its L = -L_p.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+import control
+
+from .errors import YkgenError
+from .plant import StateSpace
+
+
+@dataclass
+class Central:
+    Atil: np.ndarray   # N x N, diag(A, A_b)
+    Btil: np.ndarray   # N
+    Ctil: np.ndarray   # N, [Ce, C_b]
+    F: np.ndarray      # N, u = F x^  (F = -K)
+    Lp: np.ndarray     # N, predictor gain
+    n_plant: int
+    ref: StateSpace    # Sigma_b
+    ref_frequency_hz: float
+    weights: dict
+
+    @property
+    def N(self):
+        return self.Atil.shape[0]
+
+    @property
+    def Fx(self):
+        return self.F[: self.n_plant]
+
+
+def reference_model(f_hz, damping, dt):
+    """Sigma_b: a band-pass resonator 2 z w s / (s^2 + 2 z w s + w^2) at the structure's natural
+    frequency, discretized with a zero-order hold (strictly proper)."""
+    w = 2 * np.pi * f_hz
+    num, den = [2 * damping * w, 0.0], [1.0, 2 * damping * w, w * w]
+    A, B, C, D = scipy.signal.tf2ss(num, den)
+    Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")
+    return StateSpace(Ad, Bd.ravel(), Cd.ravel(), dt)
+
+
+def natural_frequency(plant, fmin=1.0):
+    """The frequency where passive isolation amplifies most: the peak of the primary path's
+    gain (the secondary path's when there is no primary path), below 0.4 fs."""
+    ss = plant.primary if plant.primary is not None else plant.secondary
+    f = np.geomspace(fmin, 0.4 * plant.fs, 4000)
+    return float(f[np.argmax(np.abs(ss.freqresp(f)))])
+
+
+def _pbh(A, M, kind):
+    """PBH test on the eigenvalues of A outside the open unit disk."""
+    lam = np.linalg.eigvals(A)
+    n = A.shape[0]
+    for l in lam:
+        if abs(l) >= 1.0 - 1e-9:
+            if kind == "stabilizable":
+                mat = np.hstack([A - l * np.eye(n), M.reshape(n, -1)])
+            else:
+                mat = np.vstack([A - l * np.eye(n), M.reshape(-1, n)])
+            if np.linalg.matrix_rank(mat, tol=1e-8 * max(1.0, np.linalg.norm(mat))) < n:
+                return l
+    return None
+
+
+def check_plant(ss, file=None):
+    l = _pbh(ss.A, ss.B, "stabilizable")
+    if l is not None:
+        raise YkgenError(f"the secondary path is not stabilizable: the mode at z = {l:.6g} "
+                         "(|z| >= 1) cannot be moved by the command", file)
+    l = _pbh(ss.A, ss.C, "detectable")
+    if l is not None:
+        raise YkgenError(f"the secondary path is not detectable: the mode at z = {l:.6g} "
+                         "(|z| >= 1) does not appear in the measurement", file)
+
+
+def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weight=1.0,
+                   band_snr=100.0, input_noise_snr=1.0):
+    """LQG central controller.
+
+    LQR: minimise sum e^2 + rho u^2 on the augmented model, e = C~ x~, with
+    rho = control_weight * max|G|^2 so that the weight means the same on any plant's scale.
+    Kalman: measurement noise of unit variance; the band model's noise scaled so that its output
+    variance is ``band_snr``; noise at the plant input scaled so that its output variance is
+    ``input_noise_snr``.
+    """
+    G = plant.secondary
+    check_plant(G)
+    dt = G.dt
+    f_b = natural_frequency(plant) if ref_frequency_hz is None else float(ref_frequency_hz)
+    ref = reference_model(f_b, ref_damping, dt)
+    n, nb = G.n, ref.n
+    N = n + nb
+    Atil = scipy.linalg.block_diag(G.A, ref.A)
+    Btil = np.concatenate([G.B, np.zeros(nb)])
+    Ctil = np.concatenate([G.C, ref.C])
+    f = np.geomspace(1.0, 0.5 * plant.fs, 3000)
+    gmax = float(np.max(np.abs(G.freqresp(f))))
+    rho = control_weight * gmax ** 2
+    Qx = np.outer(Ctil, Ctil)
+    K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]))
+    F = -np.asarray(K).ravel()
+    # Output variances for unit-variance noise, to normalize the noise intensities.
+    var_b = _output_variance(ref.A, ref.B, ref.C)
+    var_u = _output_variance(G.A, G.B, G.C)
+    Gn = np.zeros((N, 2))
+    Gn[:n, 0] = G.B
+    Gn[n:, 1] = ref.B
+    Qn = np.diag([input_noise_snr / var_u, band_snr / var_b])
+    Lp, _, _ = control.dlqe(Atil, Gn, Ctil.reshape(1, -1), Qn, np.array([[1.0]]))
+    Lp = np.asarray(Lp).ravel()
+    weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax)
+    return Central(Atil, Btil, Ctil, F, Lp, n, ref, f_b, weights)
+
+
+def _output_variance(A, B, C):
+    X = scipy.linalg.solve_discrete_lyapunov(A, np.outer(B, B))
+    return float(C @ X @ C)

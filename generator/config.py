@@ -1,0 +1,219 @@
+"""The TOML design file: its schema (every key documented in docs/design-file.md), defaults and
+validation. Every error names the file, the key and the problem."""
+import math
+from pathlib import Path
+
+from .errors import YkgenError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+C_KEYWORDS = set("""auto break case char const continue default do double else enum extern float
+for goto if inline int long register restrict return short signed sizeof static struct switch
+typedef union unsigned void volatile while _Bool _Complex _Imaginary""".split())
+
+AUTO = "auto"
+
+
+def _num(lo=None, hi=None, lo_open=False, hi_open=False, integer=False, auto=False):
+    def check(v, key):
+        if auto and v == AUTO:
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            alt = ' or "auto"' if auto else ""
+            raise YkgenError(f"must be a number{alt}, got {v!r}", key=key)
+        if integer and (not isinstance(v, int)):
+            raise YkgenError(f"must be an integer, got {v!r}", key=key)
+        if not math.isfinite(v):
+            raise YkgenError(f"must be finite, got {v!r}", key=key)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise YkgenError(f"must be {'>' if lo_open else '>='} {lo}, got {v!r}", key=key)
+        if hi is not None and (v > hi or (hi_open and v == hi)):
+            raise YkgenError(f"must be {'<' if hi_open else '<='} {hi}, got {v!r}", key=key)
+        return v
+    return check
+
+
+def _choice(*options):
+    def check(v, key):
+        if v not in options:
+            raise YkgenError(f"must be one of {', '.join(map(repr, options))}, got {v!r}", key=key)
+        return v
+    return check
+
+
+def _bool(v, key):
+    if not isinstance(v, bool):
+        raise YkgenError(f"must be true or false, got {v!r}", key=key)
+    return v
+
+
+def _str(v, key):
+    if not isinstance(v, str) or not v:
+        raise YkgenError(f"must be a non-empty string, got {v!r}", key=key)
+    return v
+
+
+def _prefix(v, key):
+    _str(v, key)
+    if not v.isidentifier() or not v.isascii() or v in C_KEYWORDS:
+        raise YkgenError(f"'{v}' is not a valid C identifier prefix (letters, digits and _, not "
+                         "starting with a digit, not a C keyword)", key=key)
+    if v.startswith("__") or (v[0] == "_" and len(v) > 1 and v[1].isupper()):
+        raise YkgenError(f"'{v}' is reserved in C (leading __ or _ and a capital letter)", key=key)
+    return v
+
+
+def _numlist(min_len=0, positive=False):
+    def check(v, key):
+        if not isinstance(v, list) or len(v) < min_len:
+            raise YkgenError(f"must be a list of at least {min_len} numbers, got {v!r}", key=key)
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise YkgenError(f"must hold finite numbers only, got {x!r}", key=key)
+            if positive and x <= 0:
+                raise YkgenError(f"must hold positive numbers only, got {x!r}", key=key)
+        return [float(x) for x in v]
+    return check
+
+
+def _model_source(v, key):
+    if not isinstance(v, dict):
+        raise YkgenError("must be a table", key=key)
+    allowed = {"file", "num", "den", "A", "B", "C", "D", "dt", "sample_rate_hz", "variables"}
+    for k in v:
+        if k not in allowed:
+            raise YkgenError(f"unknown key '{k}'; allowed: {', '.join(sorted(allowed))}", key=f"{key}.{k}")
+    return v
+
+
+# section -> key -> (validator, default)
+SCHEMA = {
+    "": {
+        "name": (_prefix, "ykgen_reg"),
+        "precision": (_choice("float32", "float64"), "float32"),
+    },
+    "plant": {
+        "example": (_choice("strut", "gipsa"), None),
+        "secondary": (_model_source, None),
+        "primary": (_model_source, None),
+        "computational_delay": (_bool, False),
+        "sample_rate_hz": (_num(0, lo_open=True), None),
+    },
+    "central": {
+        "reference_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
+        "reference_damping": (_num(0, 1, lo_open=True, hi_open=True), 0.1),
+        "control_weight": (_num(0, lo_open=True), 0.3),
+        "band_snr": (_num(0), 1000.0),
+        "input_noise_snr": (_num(0), 1.0),
+    },
+    "youla": {
+        "basis": (_choice("delay", "spaced_delay", "laguerre"), "laguerre"),
+        "n_q": (_num(1, 64, integer=True), 6),
+        "spacing": (_num(1, 1000, integer=True), 6),
+        "laguerre_pole": (_num(0, 1, hi_open=True, auto=True), AUTO),
+        "filter_corner_hz": (_num(0, lo_open=True), 150.0),
+        "filter_order": (_num(1, 4, integer=True), 2),
+        "tones_hz": (_numlist(1, positive=True), None),
+    },
+    "adaptation": {
+        "forgetting": (_num(0, 1, lo_open=True), 0.99),
+        "p0": (_num(0, lo_open=True), 1000.0),
+        "d_max": (_num(0, lo_open=True, auto=True), AUTO),
+        "theta0": (_choice("zero", "star"), "zero"),
+    },
+    "actuator": {
+        "saturation": (_num(0, lo_open=True), 10.0),
+    },
+    "realization": {
+        "kind": (_choice("modal", "dense"), "modal"),
+    },
+    "simulation": {
+        "noise_std": (_num(0), 0.002),
+        "tone_amplitude": (_num(0, lo_open=True), 0.08),
+        "amplitude_at": (_choice("output", "input"), "output"),
+        "adc_bits": (_num(0, 32, integer=True), 16),
+        "adc_full_scale": (_num(0, lo_open=True), 10.0),
+        "dac_bits": (_num(0, 32, integer=True), 16),
+        "dac_full_scale": (_num(0, lo_open=True), 10.0),
+        "seed": (_num(0, integer=True), 1),
+        "plant_frequency_scale": (_num(0, lo_open=True), 1.0),
+    },
+}
+
+SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std"}
+
+
+def validate(raw, file=None):
+    """Checked design dict with every default filled in. ``raw`` is the parsed TOML."""
+    if not isinstance(raw, dict):
+        raise YkgenError("the design file must be a TOML table", file)
+    out = {}
+    for sect, keys in SCHEMA.items():
+        if sect == "":
+            src = {k: v for k, v in raw.items() if not isinstance(v, dict)}
+        else:
+            src = raw.get(sect, {})
+            if not isinstance(src, dict):
+                raise YkgenError("must be a table ([section])", file, sect)
+        dst = out if sect == "" else out.setdefault(sect, {})
+        for k, v in src.items():
+            full = k if sect == "" else f"{sect}.{k}"
+            if k not in keys:
+                raise YkgenError(f"unknown key; known keys here: {', '.join(sorted(keys))}", file, full)
+            try:
+                dst[k] = keys[k][0](v, full)
+            except YkgenError as e:
+                raise e.located(file, full)
+        for k, (_, default) in keys.items():
+            dst.setdefault(k, default)
+    for k, v in raw.items():
+        if isinstance(v, dict) and k not in SCHEMA and k != "scenarios":
+            raise YkgenError(f"unknown section; known: {', '.join(s for s in SCHEMA if s)}, scenarios", file, k)
+    scen = raw.get("scenarios", {})
+    if not isinstance(scen, dict):
+        raise YkgenError("must be a table of scenarios", file, "scenarios")
+    out["scenarios"] = {}
+    for name, s in scen.items():
+        key = f"scenarios.{name}"
+        if not isinstance(s, dict):
+            raise YkgenError("must be a table", file, key)
+        for k in s:
+            if k not in SCENARIO_KEYS:
+                raise YkgenError(f"unknown key; known: {', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
+        segs = s.get("segments")
+        if not isinstance(segs, list) or not segs:
+            raise YkgenError("must be a non-empty list of tone lists, e.g. [[60, 65], [40, 55]]", file, f"{key}.segments")
+        for seg in segs:
+            _numlist(0, positive=True)(seg, f"{key}.segments")
+        for k in ("duration_s", "settle_s"):
+            if k in s:
+                _num(0, lo_open=True)(s[k], f"{key}.{k}")
+        for k in ("amplitude", "noise_std"):
+            if k in s:
+                _num(0)(s[k], f"{key}.{k}")
+        out["scenarios"][name] = s
+    p = out["plant"]
+    if p["example"] is None and p["secondary"] is None:
+        raise YkgenError("the design names no plant: set plant.example (\"strut\" or \"gipsa\") "
+                         "or a [plant.secondary] model", file, "plant")
+    if p["example"] is not None and p["secondary"] is not None:
+        raise YkgenError("give either plant.example or [plant.secondary], not both", file, "plant")
+    return out
+
+
+def load(path):
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise YkgenError("no such design file", path) from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
+        raise YkgenError(f"cannot read the design file ({e.__class__.__name__})", path) from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise YkgenError(f"not valid TOML: {e}", path) from None
+    return validate(raw, path)

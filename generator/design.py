@@ -1,0 +1,166 @@
+"""Assembly: from a checked design dict (config.validate) to a Design, and from a Design to
+the coefficient set that the reference step and the C code share (float64, before rounding
+to the working type)."""
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import config as cfgmod
+from . import central as centralmod
+from . import models
+from . import plant as plantmod
+from . import youla
+from .errors import YkgenError
+from .realization import modal_form
+
+EXAMPLES = {
+    "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
+    "gipsa": "the identified GIPSA-lab active suspension at 800 Hz (Landau et al. benchmark)",
+}
+
+
+@dataclass
+class Design:
+    name: str
+    precision: str
+    plant: plantmod.Plant
+    central: centralmod.Central
+    Fz: plantmod.StateSpace
+    basis: youla.Basis
+    forgetting: float
+    p0: float
+    d_max: float
+    saturation: float
+    realization: str
+    tones_hz: list
+    theta_star: np.ndarray
+    theta0: np.ndarray
+    config: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def G(self):
+        return self.plant.secondary
+
+    @property
+    def A_cl(self):
+        """T12's state matrix A + B F_x (ALGORITHM.md: T12 is of order n)."""
+        return self.G.A + np.outer(self.G.B, self.central.Fx)
+
+
+def example_text(name):
+    if name not in EXAMPLES:
+        raise YkgenError(f"unknown example '{name}'; known: {', '.join(EXAMPLES)}")
+    return resources.files("ykgen.examples").joinpath(f"{name}.toml").read_text()
+
+
+def load_design(spec, overrides=None):
+    """A Design from an example's name or a design file's path."""
+    if spec is None:
+        spec = "strut"
+    spec = str(spec)
+    if spec in EXAMPLES and not Path(spec).exists():
+        raw = cfgmod.tomllib.loads(example_text(spec))
+        cfg = cfgmod.validate(raw, f"example '{spec}'")
+        base, file = ".", f"example '{spec}'"
+    else:
+        p = Path(spec)
+        if not p.exists():
+            raise YkgenError(f"no such design file, and not an example name ({', '.join(EXAMPLES)})", spec)
+        cfg = cfgmod.load(p)
+        base, file = p.parent, str(p)
+    for k, v in (overrides or {}).items():
+        sect, _, key = k.rpartition(".")
+        (cfg if not sect else cfg[sect])[key] = v
+    return build(cfg, base, file)
+
+
+def _plant(cfg, base, file):
+    p = cfg["plant"]
+    delay = p["computational_delay"]
+    if p["example"] == "strut":
+        pl = plantmod.strut()
+    elif p["example"] == "gipsa":
+        pl = plantmod.gipsa()
+    else:
+        sec = models.from_source(p["secondary"], "secondary path", file, "plant.secondary", base, delay)
+        pri = None
+        if p["primary"] is not None:
+            pri = models.from_source(p["primary"], "primary path", file, "plant.primary", base)
+            models.check_same_rate(sec, pri, "the secondary path", "the primary path", file)
+        pl = plantmod.Plant("user", sec, pri)
+    if p["sample_rate_hz"] is not None and abs(p["sample_rate_hz"] * pl.dt - 1.0) > 1e-9:
+        raise YkgenError(f"sampling-rate mismatch: the design says {p['sample_rate_hz']:g} Hz, the "
+                         f"model is at {pl.fs:g} Hz", file, "plant.sample_rate_hz")
+    return pl
+
+
+def build(cfg, base=".", file=None):
+    pl = _plant(cfg, base, file)
+    c, y, a = cfg["central"], cfg["youla"], cfg["adaptation"]
+    fref = None if c["reference_frequency_hz"] == cfgmod.AUTO else c["reference_frequency_hz"]
+    if fref is not None and fref >= 0.5 * pl.fs:
+        raise YkgenError(f"{fref:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file,
+                         "central.reference_frequency_hz")
+    try:
+        cen = centralmod.design_central(pl, fref, c["reference_damping"], c["control_weight"],
+                                        c["band_snr"], c["input_noise_snr"])
+    except YkgenError as e:
+        raise e.located(file, "plant")
+    tones = y["tones_hz"]
+    if tones is None:
+        tones = default_tones(pl, cen)
+    for f in tones:
+        if f >= 0.5 * pl.fs:
+            raise YkgenError(f"tone {f:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file, "youla.tones_hz")
+    pole = y["laguerre_pole"]
+    if pole == cfgmod.AUTO:
+        fc = float(np.sqrt(min(tones) * max(tones)))
+        pole = float(np.exp(-2 * np.pi * fc * pl.dt))
+    try:
+        basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole)
+        Fz = youla.lowpass(y["filter_corner_hz"], pl.dt, y["filter_order"])
+        th = youla.theta_star(pl.secondary, cen, basis, Fz, tones)
+    except YkgenError as e:
+        raise e.located(file, "youla")
+    d_max = a["p0"] if a["d_max"] == cfgmod.AUTO else a["d_max"]
+    theta0 = th.copy() if a["theta0"] == "star" else np.zeros(basis.n_q)
+    return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
+                  float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
+                  list(tones), th, theta0, cfg, str(file))
+
+
+def default_tones(pl, cen):
+    """Design tones when none are given (only theta* and the report use them): case one's."""
+    return [35.0, 70.0, 105.0] if pl.fs > 1500 else [60.0, 75.0, 90.0]
+
+
+def _linear(A, inputs, outputs, kind):
+    """Coefficients of one linear part in the chosen realization: (dict, inputs', outputs')."""
+    if kind == "dense":
+        return {"kind": "dense", "A": A}, list(inputs), list(outputs)
+    m = modal_form(A, inputs)
+    c = {"kind": "modal", "pair_re": m.pair_re, "pair_im": m.pair_im, "real": m.real_diag,
+         "dense": m.dense_block, "n_pairs": m.n_pairs, "n_real": m.n_real, "n_dense": m.n_dense}
+    return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]
+
+
+def coefficients(d, realization=None):
+    """The float64 coefficient set of the step (the serialized design's core)."""
+    kind = realization or d.realization
+    cen = d.central
+    obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind)
+    t12, (tB,), (tC,) = _linear(d.A_cl, [d.G.B], [d.G.C], kind)
+    b = d.basis
+    basis = {"kind": b.kind, "n_q": b.n_q, "spacing": b.spacing, "pole": b.pole,
+             "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2)}
+    return {
+        "observer": obs, "obs_B": oB, "obs_L": oL, "obs_C": oC, "obs_F": oF,
+        "t12": t12, "t12_B": tB, "t12_C": tC,
+        "fz_A": d.Fz.A, "fz_B": d.Fz.B, "fz_C": d.Fz.C,
+        "basis": basis,
+        "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
+        "u_max": d.saturation, "theta0": d.theta0,
+    }

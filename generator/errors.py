@@ -1,0 +1,23 @@
+"""The one exception a user's mistake raises: it names the file, the key and the problem."""
+
+
+class YkgenError(Exception):
+    """A user-facing error. The command line prints it without a traceback and exits 2."""
+
+    def __init__(self, problem, file=None, key=None):
+        self.problem = problem
+        self.file = None if file is None else str(file)
+        self.key = key
+        super().__init__(str(self))
+
+    def __str__(self):
+        where = []
+        if self.file:
+            where.append(self.file)
+        if self.key:
+            where.append(f"key '{self.key}'")
+        return (": ".join([", ".join(where), self.problem]) if where else self.problem)
+
+    def located(self, file=None, key=None):
+        """The same error with a file and key filled in where they were still unknown."""
+        return YkgenError(self.problem, self.file or file, self.key or key)

@@ -1,0 +1,294 @@
+"""Plant models: the secondary path G (command u -> residual e) and the primary path
+(disturbance source -> residual e), both discrete and strictly proper (ALGORITHM.md, eq. 1).
+
+A ``Plant`` holds plain numpy arrays. Builders: :func:`strut` (the physically derived built-in
+reference strut), :func:`gipsa` (the identified GIPSA-lab bench), :func:`from_tf` and
+:func:`from_ss` for user models.
+"""
+import warnings
+from dataclasses import dataclass, field
+from importlib import resources
+
+import numpy as np
+import scipy.signal
+
+from .errors import YkgenError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+
+@dataclass
+class StateSpace:
+    """A discrete SISO system x(k+1) = A x + B u, y = C x (no feedthrough)."""
+
+    A: np.ndarray
+    B: np.ndarray  # shape (n,)
+    C: np.ndarray  # shape (n,)
+    dt: float
+
+    @property
+    def n(self):
+        return self.A.shape[0]
+
+    def freqresp(self, f_hz):
+        """Complex frequency response at the frequencies f_hz (float64 analysis path)."""
+        z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * self.dt)
+        eye = np.eye(self.n)
+        return np.array([self.C @ np.linalg.solve(zi * eye - self.A, self.B) for zi in z])
+
+    def poles(self):
+        return np.linalg.eigvals(self.A)
+
+    def to_control(self):
+        import control
+        return control.ss(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), 0.0, self.dt)
+
+
+@dataclass
+class Plant:
+    """Secondary path (design model) and, for simulation, the primary path."""
+
+    name: str
+    secondary: StateSpace
+    primary: StateSpace = None
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def dt(self):
+        return self.secondary.dt
+
+    @property
+    def fs(self):
+        return 1.0 / self.secondary.dt
+
+
+def _finite(x, what, file=None):
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise YkgenError(f"{what} contains non-finite numbers (NaN or inf)", file)
+    return x
+
+
+def from_ss(A, B, C, D=0.0, dt=None, what="model", file=None, delay=False):
+    """A strictly proper discrete model from (A, B, C, D, dt).
+
+    Direct feedthrough is refused (the regulator's command would need the same sample's
+    measurement) unless ``delay`` asks for one sample of computational delay, which makes the
+    model strictly proper: the returned model is G(z) z^-1.
+    """
+    if dt is None or not np.isfinite(dt) or dt <= 0:
+        raise YkgenError(f"{what}: the sampling period dt must be a positive number, got {dt!r}", file)
+    A = _finite(np.atleast_2d(A), f"{what} A", file)
+    n = A.shape[0]
+    if A.ndim != 2 or A.shape != (n, n) or n == 0:
+        raise YkgenError(f"{what}: A must be a non-empty square matrix, got shape {A.shape}", file)
+    B = _finite(B, f"{what} B", file)
+    C = _finite(C, f"{what} C", file)
+    D = _finite(D, f"{what} D", file)
+    if B.size != n or (B.ndim == 2 and 1 not in B.shape):
+        raise YkgenError(f"{what}: B must be {n}x1 (one input) to match A ({n}x{n}), got shape {B.shape}", file)
+    if C.size != n or (C.ndim == 2 and 1 not in C.shape):
+        raise YkgenError(f"{what}: C must be 1x{n} (one output) to match A ({n}x{n}), got shape {C.shape}", file)
+    if D.size != 1:
+        raise YkgenError(f"{what}: D must be a scalar (1x1), got shape {D.shape}", file)
+    B, C, d = B.reshape(n), C.reshape(n), float(D.reshape(()))
+    if d != 0.0:
+        if not delay:
+            raise YkgenError(
+                f"{what} has direct feedthrough (D = {d:g}); the regulator needs a strictly proper "
+                "model. Set 'computational_delay = true' in [plant] to add one sample of delay", file)
+        # G z^-1: a new state holds the previous input.
+        A = np.block([[A, B.reshape(n, 1)], [np.zeros((1, n)), np.zeros((1, 1))]])
+        B = np.concatenate([np.zeros(n), [1.0]])
+        C = np.concatenate([C, [d]])
+    return StateSpace(A, B, C, float(dt))
+
+
+def from_tf(num, den, dt, what="model", file=None, delay=False):
+    """A strictly proper model from num(z^-1)/den(z^-1), index 0 first (MATLAB filter order)."""
+    num = _finite(np.atleast_1d(np.asarray(num, float)).ravel(), f"{what} num", file)
+    den = _finite(np.atleast_1d(np.asarray(den, float)).ravel(), f"{what} den", file)
+    if den.size == 0 or den[0] == 0.0:
+        raise YkgenError(f"{what}: den[0] must be non-zero (polynomials in z^-1, index 0 first)", file)
+    if num.size == 0 or not np.any(num):
+        raise YkgenError(f"{what}: num is empty or all zero", file)
+    m = max(num.size, den.size)
+    num = np.concatenate([num, np.zeros(m - num.size)]) / den[0]
+    den = np.concatenate([den, np.zeros(m - den.size)]) / den[0]
+    with warnings.catch_warnings():
+        # tf2ss warns about the leading zero of a strictly proper numerator: that is the point.
+        warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+        A, B, C, D = scipy.signal.tf2ss(num, den)
+    if A.shape[0] == 0:
+        raise YkgenError(f"{what}: the transfer function has no dynamics (a pure gain)", file)
+    return from_ss(A, B, C, D, dt, what, file, delay)
+
+
+# ----------------------------------------------------------------------------------------
+# The built-in reference strut
+# ----------------------------------------------------------------------------------------
+
+#: Physical parameters of the built-in strut, SI units. Each value carries its reason.
+STRUT_PARAMETERS = {
+    "payload_mass_kg": (2.0, "one sixth of a 12 kg optical payload on a cubic hexapod"),
+    "base_mass_kg": (6.0, "one sixth of the base plate with the vibration generator's armature"),
+    "base_suspension_hz": (1.5, "hanging-rope suspension of the base plate (microgravity "
+                           "simulation): a pendulum mode far below the band of interest"),
+    "spring_stiffness_N_per_m": (1.35e5, "the special-shaped metal spring; with the payload it "
+                                 "puts the suspension mode near 40 Hz, inside the paper's 20-60 Hz band"),
+    "spring_damping_ratio": (0.02, "metal spring with a thin viscoelastic layer: light damping, "
+                             "so passive isolation amplifies near the suspension mode"),
+    "flange_mass_kg": (0.12, "spring top flange with the force sensor (KF24-class) housing"),
+    "rod_stiffness_N_per_m": (6.0e5, "the flexible rod / flexure joint to the payload, axial; "
+                              "gives a structural mode near 400 Hz"),
+    "rod_damping_ratio": (0.01, "metal flexure: very light damping"),
+    "actuator_mass_kg": (0.25, "piezo stack housing and end cap (P06.X60-class actuator)"),
+    "piezo_stiffness_N_per_m": (4.0e6, "amplified piezo stack in its flexure housing, 4 N/um; "
+                                "gives a structural mode near 650 Hz"),
+    "piezo_damping_ratio": (0.015, "piezo ceramic with preload flexure"),
+    "piezo_gain_m_per_V": (4.0e-6, "free stroke per volt of DAC command: a 60 um stack at 150 V "
+                           "behind a 10 V/V driver"),
+    "sensor_gain_V_per_N": (1.0, "force sensor (KF24-class) and charge amplifier (BZ2105-class) "
+                            "set to 1 V/N"),
+    "charge_amp_highpass_hz": (0.5, "charge amplifier's first-order high-pass (time constant 0.32 s)"),
+    "antialias_hz": (450.0, "second-order Butterworth anti-alias filter, below the 1 kHz Nyquist rate"),
+    "sample_rate_hz": (2000.0, "the paper's sampling rate"),
+}
+
+
+def _strut_continuous(p):
+    """Continuous model of the strut. Chain: base plate m_b (on its rope suspension, driven by
+    the vibration generator's force) -[piezo k_a, c_a, stroke]- actuator head m_a -[spring
+    k_s, c_s]- flange m_f -[rod k_r, c_r, force sensor]- payload M (free: microgravity).
+    Inputs [u (V of piezo command), f_d (N of vibration generator force)]; output: the rod
+    force (N), which the force sensor measures."""
+    v = {k: val for k, (val, _) in p.items()}
+    M, ks, mf = v["payload_mass_kg"], v["spring_stiffness_N_per_m"], v["flange_mass_kg"]
+    kr, ma, ka = v["rod_stiffness_N_per_m"], v["actuator_mass_kg"], v["piezo_stiffness_N_per_m"]
+    mb = v["base_mass_kg"]
+    kh = mb * (2 * np.pi * v["base_suspension_hz"]) ** 2
+    # Viscous dampers from each element's damping ratio about its local mode.
+    cs = 2 * v["spring_damping_ratio"] * np.sqrt(ks * M)
+    cr = 2 * v["rod_damping_ratio"] * np.sqrt(kr * mf)
+    ca = 2 * v["piezo_damping_ratio"] * np.sqrt(ka * ma)
+    ch = 2 * 0.05 * np.sqrt(kh * mb)
+    # Coordinates [x_b, x_a, x_f, x_p].
+    Mm = np.diag([mb, ma, mf, M])
+    K = np.array([[kh + ka, -ka, 0, 0], [-ka, ka + ks, -ks, 0], [0, -ks, ks + kr, -kr], [0, 0, -kr, kr]], float)
+    Cd = np.array([[ch + ca, -ca, 0, 0], [-ca, ca + cs, -cs, 0], [0, -cs, cs + cr, -cr], [0, 0, -cr, cr]], float)
+    Minv = np.linalg.inv(Mm)
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-Minv @ K, -Minv @ Cd]])
+    # The piezo's blocked force k_a * stroke pushes the head and reacts on the base plate.
+    fu = ka * v["piezo_gain_m_per_V"] * np.array([-1.0, 1.0, 0.0, 0.0])
+    fd = np.array([1.0, 0.0, 0.0, 0.0])
+    Bu = np.concatenate([np.zeros(4), Minv @ fu])
+    Bw = np.concatenate([np.zeros(4), Minv @ fd])
+    Cf = np.array([0.0, 0.0, kr, -kr, 0.0, 0.0, cr, -cr])
+    return A, np.column_stack([Bu, Bw]), Cf, v
+
+
+def strut(parameters=None):
+    """The built-in single-axis piezo-actuated active-passive isolation strut (paper, Sec. 2).
+
+    Secondary path: piezo command (V) -> force sensor (V); primary path: vibration generator
+    force on the base plate (N) -> force sensor (V). Chain: mechanics, charge amplifier
+    high-pass, anti-alias filter, then zero-order hold at 2 kHz (the DAC holds the command,
+    the ADC samples the output). The primary path is discretized the same way (a model of the
+    source, not an exact hold).
+    """
+    p = dict(STRUT_PARAMETERS)
+    if parameters:
+        for k, val in parameters.items():
+            if k not in p:
+                raise YkgenError(f"unknown strut parameter '{k}'; known: {', '.join(sorted(p))}")
+            p[k] = (float(val), p[k][1])
+    Am, Bm, Cf, v = _strut_continuous(p)
+    nm = Am.shape[0]
+    g = v["sensor_gain_V_per_N"]
+    w_hp = 2 * np.pi * v["charge_amp_highpass_hz"]
+    w_aa = 2 * np.pi * v["antialias_hz"]
+    # Series: mechanics -> charge amplifier high-pass s/(s + w_hp) -> Butterworth low-pass.
+    hp = scipy.signal.tf2ss([1.0, 0.0], [1.0, w_hp])
+    aa = scipy.signal.tf2ss([w_aa ** 2], [1.0, np.sqrt(2) * w_aa, w_aa ** 2])
+    Ah, Bh, Ch, Dh = hp
+    Aa, Ba, Ca, _ = aa
+    n = nm + 3
+    A = np.zeros((n, n))
+    A[:nm, :nm] = Am
+    A[nm:nm + 1, :nm] = Bh @ (g * Cf.reshape(1, nm))
+    A[nm:nm + 1, nm:nm + 1] = Ah
+    A[nm + 1:, :nm] = Ba @ (Dh * g * Cf.reshape(1, nm))
+    A[nm + 1:, nm:nm + 1] = Ba @ Ch
+    A[nm + 1:, nm + 1:] = Aa
+    C = np.concatenate([np.zeros(nm + 1), Ca.ravel()])
+    dt = 1.0 / v["sample_rate_hz"]
+    out = []
+    for j in range(2):
+        B = np.concatenate([Bm[:, j], np.zeros(3)])
+        Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete(
+            (A, B.reshape(-1, 1), C.reshape(1, -1), np.zeros((1, 1))), dt, "zoh")
+        out.append(StateSpace(Ad, Bd.ravel(), Cd.ravel(), dt))
+    lam = np.linalg.eigvals(Am)
+    damp = sorted((round(abs(l) / (2 * np.pi), 1), round(-l.real / abs(l), 4)) for l in lam if l.imag > 0)
+    notes = {
+        "mechanical_modes_hz": [f for f, _ in damp],
+        "mechanical_damping": [z for _, z in damp],
+        "suspension_mode_hz": [f for f, _ in damp if f > 10][0],
+        "parameters": {k: {"value": val, "reason": why} for k, (val, why) in p.items()},
+    }
+    return Plant("strut", out[0], out[1], notes)
+
+
+def _resource_text(package, name):
+    return resources.files(package).joinpath(name).read_text()
+
+
+def gipsa():
+    """The identified GIPSA-lab active suspension (800 Hz); a verbatim copy of
+    ``shared/data/gipsa_active_suspension.toml`` ships in the package."""
+    data = tomllib.loads(_resource_text("ykgen.data", "gipsa_active_suspension.toml"))
+    return plant_from_toml_data(data, "gipsa", "gipsa_active_suspension.toml")
+
+
+def plant_from_toml_data(data, name, file):
+    dt = 1.0 / float(data["sample_rate_hz"])
+    sec = from_tf(data["secondary"]["num"], data["secondary"]["den"], dt, "secondary path", file)
+    pri = from_tf(data["primary"]["num"], data["primary"]["den"], dt, "primary path", file)
+    notes = {k: data[k] for k in ("noise_std", "saturation", "tone_amplitude") if k in data}
+    return Plant(name, sec, pri, notes)
+
+
+def perturbed(ss, freq_scale=1.0, damping_scale=1.0):
+    """The same model with every pole's natural frequency scaled by ``freq_scale`` and damping
+    by ``damping_scale`` (mapped through z = exp(s dt)); residues kept in modal coordinates.
+    Used for true plants that differ from the design model."""
+    if freq_scale == 1.0 and damping_scale == 1.0:
+        return ss
+    from .realization import modal_form
+
+    m = modal_form(ss.A, [ss.B])
+    Am, Bm, Cm = m.A, m.to_modal(ss.B), m.from_modal(ss.C)
+    A2 = Am.copy()
+    k = 0
+    n = m.n_pairs * 2 + m.n_real
+    while k < n:
+        if k < 2 * m.n_pairs:
+            z = complex(Am[k, k], Am[k, k + 1])
+            s = np.log(z) / ss.dt
+            wn, zeta = abs(s), -s.real / abs(s)
+            wn2, z2 = wn * freq_scale, min(zeta * damping_scale, 0.999)
+            s2 = complex(-z2 * wn2, wn2 * np.sqrt(1 - z2 ** 2))
+            z2d = np.exp(s2 * ss.dt)
+            A2[k:k + 2, k:k + 2] = [[z2d.real, z2d.imag], [-z2d.imag, z2d.real]]
+            k += 2
+        else:
+            lr = Am[k, k]
+            if lr > 0:
+                A2[k, k] = np.exp(np.log(lr) * freq_scale)
+            else:
+                A2[k, k] = lr
+            k += 1
+    return StateSpace(A2, Bm, Cm, ss.dt)

@@ -1,0 +1,151 @@
+"""Realizations of the regulator's linear parts.
+
+The real modal (block-diagonal) realization is the default: pairs of 2x2 blocks
+[[s, w], [-w, s]] for complex poles s +/- jw, then 1x1 real poles, then at most one small
+dense block for a cluster of poles at the origin (pure delays, as in a model identified in
+powers of z^-1 with more numerator than denominator terms, which forms a Jordan block that no
+eigenvector basis can diagonalize). Updating such a state costs O(N) per sample, and the
+coordinates are far better conditioned in float32 than a companion form.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .errors import YkgenError
+
+
+@dataclass
+class Modal:
+    """x_original = T z. ``A`` is the block-diagonal matrix in z coordinates."""
+
+    A: np.ndarray
+    T: np.ndarray
+    Tinv: np.ndarray
+    n_pairs: int
+    n_real: int
+    n_dense: int
+
+    @property
+    def n(self):
+        return self.A.shape[0]
+
+    @property
+    def pair_re(self):
+        i = np.arange(self.n_pairs) * 2
+        return self.A[i, i].copy()
+
+    @property
+    def pair_im(self):
+        i = np.arange(self.n_pairs) * 2
+        return self.A[i, i + 1].copy()
+
+    @property
+    def real_diag(self):
+        k = 2 * self.n_pairs
+        i = np.arange(k, k + self.n_real)
+        return self.A[i, i].copy()
+
+    @property
+    def dense_block(self):
+        k = 2 * self.n_pairs + self.n_real
+        return self.A[k:, k:].copy()
+
+    def to_modal(self, b):
+        """Input vector (column) in modal coordinates: T^-1 b."""
+        return self.Tinv @ np.asarray(b, float)
+
+    def from_modal(self, c):
+        """Output / gain row in modal coordinates: c T."""
+        return np.asarray(c, float) @ self.T
+
+
+def modal_form(A, inputs, zero_tol=1e-3):
+    """Real modal form of A. ``inputs`` are the vectors entering the state (B, L, ...): each
+    mode's coordinates are scaled so that the largest of its input entries is 1, which keeps
+    float32 rounding even across modes of very different gains."""
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    # 1. Split off the cluster of eigenvalues at the origin with an ordered real Schur form and
+    #    a Sylvester equation (block diagonalization).
+    scale_a = max(1.0, np.max(np.abs(np.linalg.eigvals(A))))
+    S, Z, sdim = scipy.linalg.schur(A, output="real",
+                                    sort=lambda re, im: np.hypot(re, im) >= zero_tol * scale_a)
+    n_dense = n - sdim
+    if n_dense == 1:
+        sdim, n_dense = n, 0  # a single pole at the origin is an ordinary real mode
+    if n_dense:
+        T11, T12, T22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
+        X = scipy.linalg.solve_sylvester(T11, -T22, -T12)
+        W = np.eye(n)
+        W[:sdim, sdim:] = X
+        base = Z @ W
+        A11 = T11
+    else:
+        base = np.eye(n)
+        A11 = A
+    # 2. Eigenvectors of the rest.
+    lam, V = scipy.linalg.eig(A11)
+    m = A11.shape[0]
+    used = np.zeros(m, bool)
+    pairs, reals = [], []
+    for i in np.argsort(np.abs(lam), kind="stable"):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(lam[i].imag) > 1e-12 * max(1.0, abs(lam[i])):
+            cand = [j for j in range(m) if not used[j]]
+            j = min(cand, key=lambda j: abs(lam[j] - np.conj(lam[i])))
+            used[j] = True
+            k = i if lam[i].imag > 0 else j
+            pairs.append((lam[k], V[:, k]))
+        else:
+            reals.append((lam[i].real, np.real(V[:, i])))
+    cols = []
+    for _, v in pairs:
+        cols += [np.real(v), np.imag(v)]
+    cols += [v for _, v in reals]
+    Vr = np.column_stack(cols) if cols else np.zeros((m, 0))
+    cond = np.linalg.cond(Vr) if m else 1.0
+    if not np.isfinite(cond) or cond > 1e10:
+        raise YkgenError(
+            f"modal realization: the eigenvector matrix is ill-conditioned (condition number "
+            f"{cond:.3g}): the model has repeated or nearly repeated poles. Set "
+            "realization = \"dense\" in [design]")
+    Tm = np.zeros((n, n))
+    Tm[:m, :m] = Vr
+    if n_dense:
+        Tm[m:, m:] = np.eye(n_dense)
+    T = base @ Tm
+    Tinv = np.linalg.inv(T)
+    # 3. Scale each block by its input entries.
+    U = Tinv @ np.column_stack([np.asarray(b, float) for b in inputs]) if inputs else np.ones((n, 1))
+    scale = np.ones(n)
+    k = 0
+    for _ in pairs:
+        s = np.max(np.abs(U[k:k + 2]))
+        scale[k:k + 2] = s if s > 0 else 1.0
+        k += 2
+    for _ in reals:
+        s = np.max(np.abs(U[k]))
+        scale[k] = s if s > 0 else 1.0
+        k += 1
+    T = T * scale
+    Tinv = np.linalg.inv(T)
+    Am = np.zeros((n, n))
+    k = 0
+    for li, _ in pairs:
+        Am[k, k] = Am[k + 1, k + 1] = li.real
+        Am[k, k + 1] = li.imag
+        Am[k + 1, k] = -li.imag
+        k += 2
+    for lr, _ in reals:
+        Am[k, k] = lr
+        k += 1
+    if n_dense:
+        Am[k:, k:] = (Tinv @ A @ T)[k:, k:]
+    err = np.max(np.abs(T @ Am @ Tinv - A)) / max(1.0, np.max(np.abs(A)))
+    if err > 1e-7:
+        raise YkgenError(f"modal realization: reconstruction error {err:.3g} is too large; "
+                         "set realization = \"dense\" in [design]")
+    return Modal(Am, T, Tinv, len(pairs), len(reals), n_dense)

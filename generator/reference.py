@@ -1,0 +1,219 @@
+"""The reference step: the executable specification that the emitted C must match bit for bit.
+
+Every arithmetic operation here is one IEEE-754 operation in the working type (float32 or
+float64), in the order the C runtime performs it. Sums are sequential, left to right,
+starting from the first product (``acc = a0*x0; acc = acc + a1*x1; ...``); there is no
+numpy.dot, @, BLAS or sum on this path, since they reorder additions. Element-wise vector
+operations are used where each element is rounded on its own (the same operation per element
+in C).
+
+One sample (ALGORITHM.md), with the command prepared at the end of the previous update:
+    output():  u(k), available before y(k)
+    update(y): 1. eps = y - C~ x^
+               2. v = Ce x_v, c = Ce x_c, phi = -beta(v), e0 = y - c,
+                  e~ = e0 - theta.phi, U-D RLS, theta += K e~
+               3. advance F(z), the two basis banks, x_v, x_c and the observer
+               4. r_F = C_F x_F, psi = beta(r_F), y_Q = theta.psi, u = sat(F x^ + y_Q)
+"""
+import numpy as np
+
+from .rls import bierman_update
+
+DTYPES = {"float32": np.float32, "float64": np.float64}
+
+
+def seq_dot(a, x):
+    """a0*x0 + a1*x1 + ..., accumulated left to right in the arrays' type."""
+    n = a.shape[0]
+    if n == 0:
+        return a.dtype.type(0.0)
+    acc = a[0] * x[0]
+    for i in range(1, n):
+        acc = acc + a[i] * x[i]
+    return acc
+
+
+def _rows_dot(M, x):
+    """Each row's sequential dot product with x; vectorized over rows, sequential over columns,
+    so each row sums in the same order as ``seq_dot``."""
+    if M.shape[1] == 0:
+        return np.zeros(M.shape[0], M.dtype)
+    acc = M[:, 0] * x[0]
+    for j in range(1, M.shape[1]):
+        acc = acc + M[:, j] * x[j]
+    return acc
+
+
+class LinearPart:
+    """x(k+1) = A x(k) + sum_i b_i s_i, in the modal or dense realization."""
+
+    def __init__(self, c, t):
+        self.kind = c["kind"]
+        if self.kind == "modal":
+            self.re = np.asarray(c["pair_re"], t)
+            self.im = np.asarray(c["pair_im"], t)
+            self.real = np.asarray(c["real"], t)
+            self.dense = np.asarray(c["dense"], t).reshape(len(c["dense"]), -1) if len(c["dense"]) else np.zeros((0, 0), t)
+            self.np2 = 2 * self.re.shape[0]
+            self.nr = self.real.shape[0]
+        else:
+            self.A = np.asarray(c["A"], t)
+
+    def advance(self, x, inputs):
+        if self.kind == "modal":
+            new = np.empty_like(x)
+            xe, xo = x[0:self.np2:2], x[1:self.np2:2]
+            new[0:self.np2:2] = self.re * xe + self.im * xo
+            new[1:self.np2:2] = self.re * xo - self.im * xe
+            k = self.np2
+            new[k:k + self.nr] = self.real * x[k:k + self.nr]
+            k += self.nr
+            if self.dense.shape[0]:
+                new[k:] = _rows_dot(self.dense, x[k:])
+        else:
+            new = _rows_dot(self.A, x)
+        for b, s in inputs:
+            new = new + b * s
+        return new
+
+
+class Bank:
+    """The basis bank beta: output(r) gives psi(k); advance() moves the state on."""
+
+    def __init__(self, c, t):
+        self.kind = c["kind"]
+        self.n_q = int(c["n_q"])
+        self.t = t
+        if self.kind == "laguerre":
+            self.a = t(c["pole"])
+            self.g = t(c["gain"])
+            self.c = t(c["allpass_gain"])
+            self.p_prev = t(0.0)
+            self.s = np.zeros(self.n_q - 1, t)
+            self.p = t(0.0)
+        else:
+            self.spacing = int(c["spacing"])
+            self.buf = np.zeros((self.n_q - 1) * self.spacing, t)
+            self.r = t(0.0)
+        self.psi = np.zeros(self.n_q, t)
+
+    def output(self, r):
+        psi = self.psi
+        if self.kind == "laguerre":
+            self.p = self.a * self.p_prev + r
+            psi[0] = self.g * self.p
+            for q in range(self.n_q - 1):
+                psi[q + 1] = self.s[q] - self.a * psi[q]
+        else:
+            self.r = r
+            psi[0] = r
+            for q in range(1, self.n_q):
+                psi[q] = self.buf[q * self.spacing - 1]
+        return psi
+
+    def advance(self):
+        if self.kind == "laguerre":
+            self.p_prev = self.p
+            self.s = self.a * self.s + self.c * self.psi[: self.n_q - 1]
+        elif self.buf.shape[0]:
+            self.buf[1:] = self.buf[:-1].copy()
+            self.buf[0] = self.r
+
+    def state(self):
+        if self.kind == "laguerre":
+            return np.concatenate([[self.p_prev], self.s]).astype(self.t)
+        return self.buf.copy()
+
+
+class Regulator:
+    """The regulator in the working type ``precision``: coefficients rounded to it once."""
+
+    def __init__(self, coeffs, precision="float32"):
+        t = DTYPES[precision]
+        self.t = t
+        self.precision = precision
+        c = coeffs
+        arr = lambda k: np.asarray(c[k], dtype=np.float64).astype(t)  # noqa: E731
+        self.obs = LinearPart(c["observer"], t)
+        self.obs_B, self.obs_L = arr("obs_B"), arr("obs_L")
+        self.obs_C, self.obs_F = arr("obs_C"), arr("obs_F")
+        self.t12 = LinearPart(c["t12"], t)
+        self.t12_B, self.t12_C = arr("t12_B"), arr("t12_C")
+        self.fz_A = np.asarray(c["fz_A"], np.float64).astype(t)
+        self.fz_B, self.fz_C = arr("fz_B"), arr("fz_C")
+        self.bank_c = c["basis"]
+        self.inv_lambda = t(c["inv_lambda"])
+        self.p0 = t(c["p0"])
+        self.d_max = t(c["d_max"])
+        self.u_max = t(c["u_max"])
+        self.theta0 = arr("theta0")
+        self.n_q = int(c["basis"]["n_q"])
+        self.adapt = True
+        self.reset_state()
+
+    def reset_state(self):
+        t = self.t
+        self.xh = np.zeros(self.obs_C.shape[0], t)
+        self.xv = np.zeros(self.t12_C.shape[0], t)
+        self.xc = np.zeros(self.t12_C.shape[0], t)
+        self.xf = np.zeros(self.fz_C.shape[0], t)
+        self.bank_r = Bank(self.bank_c, t)
+        self.bank_v = Bank(self.bank_c, t)
+        self.reset_adaptation()
+        self.eps = t(0.0)
+        self._prepare()
+
+    def reset_adaptation(self):
+        self.theta = self.theta0.copy()
+        self.U = np.eye(self.n_q, dtype=self.t)
+        self.D = np.full(self.n_q, self.p0, self.t)
+
+    def output(self):
+        return self.u
+
+    def _sat(self, u):
+        if u > self.u_max:
+            return self.u_max
+        if u < -self.u_max:
+            return -self.u_max
+        return u
+
+    def _prepare(self):
+        self.r = seq_dot(self.fz_C, self.xf)
+        psi = self.bank_r.output(self.r)
+        self.yq = seq_dot(self.theta, psi)
+        self.u = self._sat(seq_dot(self.obs_F, self.xh) + self.yq)
+
+    def update(self, y):
+        y = self.t(y)
+        # 1. innovation
+        eps = y - seq_dot(self.obs_C, self.xh)
+        self.eps = eps
+        # 2. adaptation
+        v = seq_dot(self.t12_C, self.xv)
+        c = seq_dot(self.t12_C, self.xc)
+        phi = -self.bank_v.output(v)
+        if self.adapt:
+            e0 = y - c
+            et = e0 - seq_dot(self.theta, phi)
+            K = bierman_update(self.U, self.D, phi, self.inv_lambda, self.d_max)
+            self.theta = self.theta + K * et
+        # 3. advance the states
+        self.xf = _rows_dot(self.fz_A, self.xf) + self.fz_B * eps
+        self.bank_r.advance()
+        self.bank_v.advance()
+        self.xv = self.t12.advance(self.xv, [(self.t12_B, self.r)])
+        self.xc = self.t12.advance(self.xc, [(self.t12_B, self.yq)])
+        self.xh = self.obs.advance(self.xh, [(self.obs_B, self.u), (self.obs_L, eps)])
+        # 4. the next command
+        self._prepare()
+
+    def state(self):
+        """Every state, for bit comparisons: a dict of arrays of the working type."""
+        t = self.t
+        return {
+            "u": np.array([self.u], t), "theta": self.theta.copy(), "D": self.D.copy(),
+            "U": self.U[np.triu_indices(self.n_q, 1)].copy(), "xh": self.xh.copy(),
+            "xv": self.xv.copy(), "xc": self.xc.copy(), "xf": self.xf.copy(),
+            "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
+        }

@@ -1,0 +1,126 @@
+"""Youla parameterization (paper, Sec. 3.2; ALGORITHM.md).
+
+Q(z) = sum_q theta_q beta_q(z) F(z). F(z) is a strictly proper low-pass; the basis beta is the
+paper's delay line, a spaced delay line, or an orthonormal Laguerre basis. T11, T12, T21, T22
+are evaluated from the full interconnection of the design model with the J block, so they are
+an independent check of the shortcuts the step uses (T22 = 0, T12 of order n).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+
+from .errors import YkgenError
+from .plant import StateSpace
+
+BASES = ("delay", "spaced_delay", "laguerre")
+
+
+def lowpass(corner_hz, dt, order=2):
+    """F(z): analog Butterworth low-pass at ``corner_hz`` through a zero-order hold: strictly
+    proper, unit gain at DC."""
+    if not 0 < corner_hz < 0.5 / dt:
+        raise YkgenError(f"the Q filter corner {corner_hz} Hz must lie between 0 and the Nyquist "
+                         f"frequency {0.5 / dt:g} Hz")
+    b, a = scipy.signal.butter(order, 2 * np.pi * corner_hz, analog=True)
+    A, B, C, D = scipy.signal.tf2ss(b, a)
+    Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")
+    return StateSpace(Ad, Bd.ravel(), Cd.ravel(), dt)
+
+
+@dataclass
+class Basis:
+    """The basis bank beta(z): one input, n_q outputs."""
+
+    kind: str
+    n_q: int
+    spacing: int = 1      # delay kinds
+    pole: float = 0.0     # laguerre
+
+    def __post_init__(self):
+        if self.kind not in BASES:
+            raise YkgenError(f"unknown Q basis '{self.kind}'; choose one of {', '.join(BASES)}")
+        if self.n_q < 1:
+            raise YkgenError(f"n_q must be at least 1, got {self.n_q}")
+        if self.kind == "delay":
+            self.spacing = 1
+        if self.kind in ("delay", "spaced_delay") and self.spacing < 1:
+            raise YkgenError(f"the delay spacing must be a positive integer, got {self.spacing}")
+        if self.kind == "laguerre" and not 0.0 <= self.pole < 1.0:
+            raise YkgenError(f"the Laguerre pole must lie in [0, 1), got {self.pole}")
+
+    @property
+    def n_states(self):
+        if self.kind == "laguerre":
+            return self.n_q  # p(k-1) and one state per all-pass section
+        return (self.n_q - 1) * self.spacing
+
+    def freqresp(self, z):
+        """beta_q(z) at the points z: array (len(z), n_q)."""
+        z = np.atleast_1d(np.asarray(z, complex))
+        q = np.arange(self.n_q)
+        if self.kind == "laguerre":
+            a = self.pole
+            zi = 1.0 / z
+            first = np.sqrt(1 - a * a) / (1 - a * zi)
+            allpass = (zi - a) / (1 - a * zi)
+            return first[:, None] * allpass[:, None] ** q[None, :]
+        return z[:, None] ** (-(q * self.spacing))[None, :]
+
+
+def interconnection(G, central):
+    """State space of the design model G with the J block. States [x (n), x^ (N)];
+    inputs [w_d, y_Q]; outputs [e, eps]. Returns (A, B, C) with B (n+N, 2), C (2, n+N)."""
+    n, N = G.n, central.N
+    F, Lp, At, Bt, Ct = central.F, central.Lp, central.Atil, central.Btil, central.Ctil
+    A = np.zeros((n + N, n + N))
+    A[:n, :n] = G.A
+    A[:n, n:] = np.outer(G.B, F)
+    A[n:, :n] = np.outer(Lp, G.C)
+    A[n:, n:] = At + np.outer(Bt, F) - np.outer(Lp, Ct)
+    B = np.zeros((n + N, 2))
+    B[:n, 1] = G.B
+    B[n:, 0] = Lp
+    B[n:, 1] = Bt
+    C = np.zeros((2, n + N))
+    C[0, :n] = G.C
+    C[1, :n] = G.C
+    C[1, n:] = -Ct
+    D = np.array([[1.0, 0.0], [1.0, 0.0]])
+    return A, B, C, D
+
+
+def t_blocks(G, central, f_hz):
+    """T11, T12, T21, T22 at the frequencies f_hz (complex arrays)."""
+    A, B, C, D = interconnection(G, central)
+    z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * G.dt)
+    out = np.zeros((len(z), 2, 2), complex)
+    eye = np.eye(A.shape[0])
+    for i, zi in enumerate(z):
+        out[i] = C @ np.linalg.solve(zi * eye - A, B) + D
+    return out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1]
+
+
+def theta_star(G, central, basis, Fz, tones_hz):
+    """The interpolation condition (eq. 16): A_theta theta + B_theta = 0 at the tones.
+    Minimum-norm solution when n_q > 2 k0."""
+    tones = np.atleast_1d(np.asarray(tones_hz, float))
+    if basis.n_q < 2 * len(tones):
+        raise YkgenError(f"n_q = {basis.n_q} is too small for {len(tones)} tones: the interpolation "
+                         f"condition needs n_q >= 2 x (number of tones) = {2 * len(tones)}")
+    T11, T12, T21, _ = t_blocks(G, central, tones)
+    z = np.exp(2j * np.pi * tones * G.dt)
+    V1 = (T12 * Fz.freqresp(tones) * T21)[:, None] * basis.freqresp(z)
+    A_th = np.vstack([V1.real, V1.imag])
+    B_th = np.concatenate([T11.real, T11.imag])
+    theta, *_ = np.linalg.lstsq(A_th, -B_th, rcond=None)
+    return theta
+
+
+def sensitivity(G, central, basis, Fz, theta, f_hz):
+    """w_d -> e with Q(theta): T11 + T12 Q T21 (eq. 14)."""
+    f = np.atleast_1d(np.asarray(f_hz, float))
+    T11, T12, T21, _ = t_blocks(G, central, f)
+    z = np.exp(2j * np.pi * f * G.dt)
+    Q = (basis.freqresp(z) @ np.asarray(theta, float)) * Fz.freqresp(f)
+    return T11 + T12 * Q * T21
