@@ -104,18 +104,18 @@ SCHEMA = {
     },
     "central": {
         "reference_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
-        "reference_damping": (_num(0, 1, lo_open=True, hi_open=True), 0.1),
-        "control_weight": (_num(0, lo_open=True), 0.3),
+        "reference_damping": (_num(0, 1, lo_open=True, hi_open=True), 0.6),
+        "control_weight": (_num(0, lo_open=True), 3e-4),
         "band_snr": (_num(0), 1000.0),
         "input_noise_snr": (_num(0), 1.0),
     },
     "youla": {
         "basis": (_choice("delay", "spaced_delay", "laguerre"), "laguerre"),
-        "n_q": (_num(1, 64, integer=True), 6),
+        "n_q": (_num(1, 64, integer=True), 10),
         "spacing": (_num(1, 1000, integer=True), 6),
         "laguerre_pole": (_num(0, 1, hi_open=True, auto=True), AUTO),
         "filter_corner_hz": (_num(0, lo_open=True), 150.0),
-        "filter_order": (_num(1, 4, integer=True), 2),
+        "filter_order": (_num(1, 4, integer=True), 4),
         "tones_hz": (_numlist(1, positive=True), None),
     },
     "adaptation": {

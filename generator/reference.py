@@ -25,11 +25,20 @@ DTYPES = {"float32": np.float32, "float64": np.float64}
 def seq_dot(a, x):
     """a0*x0 + a1*x1 + ..., accumulated left to right in the arrays' type."""
     n = a.shape[0]
+    t = a.dtype.type
     if n == 0:
-        return a.dtype.type(0.0)
-    acc = a[0] * x[0]
+        return t(0.0)
+    p = a * x  # element-wise products, each rounded alone
+    if t is np.float64:
+        # Python floats are IEEE binary64: the same operations, faster than numpy scalars.
+        pl = p.tolist()
+        acc = pl[0]
+        for v in pl[1:]:
+            acc = acc + v
+        return t(acc)
+    acc = p[0]
     for i in range(1, n):
-        acc = acc + a[i] * x[i]
+        acc = acc + p[i]
     return acc
 
 
@@ -56,18 +65,23 @@ class LinearPart:
             self.dense = np.asarray(c["dense"], t).reshape(len(c["dense"]), -1) if len(c["dense"]) else np.zeros((0, 0), t)
             self.np2 = 2 * self.re.shape[0]
             self.nr = self.real.shape[0]
+            # diag: s of each pair twice, then the real poles; off: +w, -w of each pair,
+            # applied to the partner coordinate (x_odd for an even row and vice versa).
+            self.diag = np.concatenate([np.repeat(self.re, 2), self.real])
+            self.off = np.empty(self.np2, t)
+            self.off[0::2] = self.im
+            self.off[1::2] = -self.im
+            self.partner = np.arange(self.np2) ^ 1
         else:
             self.A = np.asarray(c["A"], t)
 
     def advance(self, x, inputs):
         if self.kind == "modal":
+            # pair rows: s*x_e + w*x_o and s*x_o + (-w)*x_e (= s*x_o - w*x_e, bit for bit)
+            k = self.np2 + self.nr
             new = np.empty_like(x)
-            xe, xo = x[0:self.np2:2], x[1:self.np2:2]
-            new[0:self.np2:2] = self.re * xe + self.im * xo
-            new[1:self.np2:2] = self.re * xo - self.im * xe
-            k = self.np2
-            new[k:k + self.nr] = self.real * x[k:k + self.nr]
-            k += self.nr
+            new[:k] = self.diag * x[:k]
+            new[:self.np2] += self.off * x[self.partner]
             if self.dense.shape[0]:
                 new[k:] = _rows_dot(self.dense, x[k:])
         else:
@@ -164,9 +178,11 @@ class Regulator:
         self._prepare()
 
     def reset_adaptation(self):
+        t, n = self.t, self.n_q
         self.theta = self.theta0.copy()
-        self.U = np.eye(self.n_q, dtype=self.t)
-        self.D = np.full(self.n_q, self.p0, self.t)
+        # U and D live as lists of scalars of type t: the U-D update is scalar code.
+        self.U = [[t(1.0) if i == j else t(0.0) for j in range(n)] for i in range(n)]
+        self.D = [self.p0] * n
 
     def output(self):
         return self.u
@@ -196,8 +212,8 @@ class Regulator:
         if self.adapt:
             e0 = y - c
             et = e0 - seq_dot(self.theta, phi)
-            K = bierman_update(self.U, self.D, phi, self.inv_lambda, self.d_max)
-            self.theta = self.theta + K * et
+            K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
+            self.theta = self.theta + np.array(K, self.t) * et
         # 3. advance the states
         self.xf = _rows_dot(self.fz_A, self.xf) + self.fz_B * eps
         self.bank_r.advance()
@@ -212,8 +228,9 @@ class Regulator:
         """Every state, for bit comparisons: a dict of arrays of the working type."""
         t = self.t
         return {
-            "u": np.array([self.u], t), "theta": self.theta.copy(), "D": self.D.copy(),
-            "U": self.U[np.triu_indices(self.n_q, 1)].copy(), "xh": self.xh.copy(),
+            "u": np.array([self.u], t), "theta": self.theta.copy(), "D": np.array(self.D, t),
+            "U": np.array([self.U[i][j] for j in range(self.n_q) for i in range(j)], t),
+            "xh": self.xh.copy(),
             "xv": self.xv.copy(), "xc": self.xc.copy(), "xf": self.xf.copy(),
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
         }

@@ -17,38 +17,37 @@ import numpy as np
 
 
 def bierman_update(U, D, phi, inv_lambda, d_max):
-    """In-place U-D update. U (n, n) unit upper triangular, D (n,), phi (n,): arrays of one
-    dtype. Returns the gain K (n,). Sequential scalar arithmetic in the arrays' dtype."""
-    n = D.shape[0]
-    t = D.dtype.type
+    """In-place U-D update. ``U`` (list of n lists, unit upper triangular), ``D`` (list of n)
+    and ``phi`` (sequence of n) hold numpy scalars of one type t (float32 or float64); every
+    + - * / below is one IEEE operation in t, in the order of the docstring above, as the C
+    loops run. Returns the gain K as a list."""
+    n = len(D)
+    t = type(D[0])
     one = t(1.0)
-    # f = U^T phi: f_j = phi_j + sum_{i<j} U_ij phi_i, summed i = 0, 1, ...
-    f = phi.copy()
-    for j in range(1, n):
-        acc = f[j]
+    f = []
+    for j in range(n):
+        acc = phi[j]
         for i in range(j):
-            acc = acc + U[i, j] * phi[i]
-        f[j] = acc
-    g = D * f  # element-wise: each element rounded alone
-    k = np.zeros(n, D.dtype)
+            acc = acc + U[i][j] * phi[i]
+        f.append(acc)
+    g = [D[j] * f[j] for j in range(n)]
+    k = [one] * n
     beta = one
     inv = one
     for j in range(n):
-        beta_new = beta + f[j] * g[j]
+        fj, gj = f[j], g[j]
+        beta_new = beta + fj * gj
         inv_new = one / beta_new
-        mu = -(f[j] * inv)
-        d = D[j] * beta
-        d = d * inv_new
-        d = d * inv_lambda
+        d = ((D[j] * beta) * inv_new) * inv_lambda
         D[j] = d if d <= d_max else d_max
-        gj = g[j]
+        mu = -(fj * inv)
         for i in range(j):
-            uij = U[i, j]
-            U[i, j] = uij + k[i] * mu
+            uij = U[i][j]
+            U[i][j] = uij + k[i] * mu
             k[i] = k[i] + uij * gj
         k[j] = gj
         beta, inv = beta_new, inv_new
-    return k * inv
+    return [ki * inv for ki in k]
 
 
 def rls_textbook(P, theta, phi, err, lam):

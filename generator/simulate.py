@@ -175,7 +175,7 @@ def _welch(x, fs):
 def metrics(r):
     sc, fs = r.scenario, r.fs
     n_seg = int(round(sc.segment_s * fs))
-    settle = int(round(sc.settle_s * fs))
+    settle = int(round(min(sc.settle_s, 0.5 * sc.segment_s) * fs))
     segs = []
     win = max(3, int(round(0.05 * fs)))
     for i, tones in enumerate(sc.segments):

@@ -1,0 +1,34 @@
+"""Plain-text design summary for the terminal (analysis path: float64, numpy freely)."""
+import numpy as np
+
+from . import youla
+
+
+def _fz(lam, dt):
+    lam = lam[np.abs(lam) > 0]
+    s = np.log(lam.astype(complex)) / dt
+    return [(abs(x) / (2 * np.pi), -x.real / abs(x) if abs(x) else 1.0) for x in s if x.imag >= 0]
+
+
+def design_summary(d):
+    c = d.central
+    lines = [f"design {d.name}: plant {d.plant.name}, {d.plant.fs:g} Hz, order n = {d.G.n}, "
+             f"N = n + n_b = {c.N}; precision {d.precision}; realization {d.realization}"]
+    lines.append(f"reference model Sigma_b at {c.ref_frequency_hz:.2f} Hz")
+    cl = np.linalg.eigvals(c.Atil + np.outer(c.Btil, c.F))
+    ob = np.linalg.eigvals(c.Atil - np.outer(c.Lp, c.Ctil))
+    lines.append(f"max |pole|: regulator (A~ + B~F) {np.max(np.abs(cl)):.6f}, observer (A~ - L_p C~) {np.max(np.abs(ob)):.6f}")
+    lines.append("T12 poles (Hz, damping): " + ", ".join(f"{f:.1f}/{z:.3f}" for f, z in sorted(_fz(np.linalg.eigvals(d.A_cl), d.G.dt))))
+    b = d.basis
+    extra = f", spacing {b.spacing}" if b.kind == "spaced_delay" else (f", pole {b.pole:.4f}" if b.kind == "laguerre" else "")
+    lines.append(f"Q basis {b.kind}, n_q = {b.n_q}{extra}; F(z) corner {d.config['youla']['filter_corner_hz']:g} Hz")
+    lines.append(f"RLS: lambda {d.forgetting}, P(0) = {d.p0:g} I, D bound {d.d_max:g}")
+    lines.append("theta* at tones " + ", ".join(f"{t:g}" for t in d.tones_hz) + " Hz: " +
+                 np.array2string(d.theta_star, precision=4, max_line_width=1000))
+    f = np.linspace(0.5, 0.5 * d.plant.fs - 0.5, 4000)
+    S0 = youla.t_blocks(d.G, c, f)[0]
+    S = youla.sensitivity(d.G, c, d.basis, d.Fz, d.theta_star, f)
+    lines.append(f"LQG sensitivity: max {20 * np.log10(np.max(np.abs(S0))):.2f} dB, at "
+                 f"{c.ref_frequency_hz:.1f} Hz {20 * np.log10(abs(youla.t_blocks(d.G, c, [c.ref_frequency_hz])[0][0])):.2f} dB")
+    lines.append(f"with theta*: max {20 * np.log10(np.max(np.abs(S))):.2f} dB at {f[np.argmax(np.abs(S))]:.1f} Hz")
+    return "\n".join(lines)

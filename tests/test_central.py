@@ -1,0 +1,56 @@
+"""LQR and Kalman gains against an independent Riccati solution (scipy), and the predictor form."""
+import numpy as np
+import scipy.linalg
+
+from ykgen import youla
+
+
+def test_lqr_gain_matches_independent_riccati(strut):
+    c = strut.central
+    A, B = c.Atil, c.Btil.reshape(-1, 1)
+    Q = np.outer(c.Ctil, c.Ctil)
+    R = np.array([[c.weights["rho"]]])
+    X = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A)
+    np.testing.assert_allclose(c.F, -K.ravel(), rtol=1e-6, atol=1e-9 * np.max(np.abs(K)))
+
+
+def test_kalman_gain_is_the_predictor_gain(strut):
+    c = strut.central
+    n = c.n_plant
+    A, C = c.Atil, c.Ctil.reshape(1, -1)
+    Gn = np.zeros((c.N, 2))
+    Gn[:n, 0] = c.Btil[:n]
+    Gn[n:, 1] = c.ref.B
+    W = Gn @ c.weights["Qn"] @ Gn.T
+    P = scipy.linalg.solve_discrete_are(A.T, C.T, W, np.array([[1.0]]))
+    M = P @ C.T / (C @ P @ C.T + 1.0)      # filter (current-estimate) gain
+    Lp = A @ M                              # one-step predictor gain
+    np.testing.assert_allclose(c.Lp, Lp.ravel(), rtol=1e-6, atol=1e-9 * np.max(np.abs(Lp)))
+    # and it is not the filter gain: the two differ by A, which is far from identity here
+    assert np.max(np.abs(c.Lp - M.ravel())) > 1e-3 * np.max(np.abs(M))
+
+
+def test_closed_loop_and_observer_stable(strut, gipsa):
+    for d in (strut, gipsa):
+        c = d.central
+        assert np.max(np.abs(np.linalg.eigvals(c.Atil + np.outer(c.Btil, c.F)))) < 1
+        assert np.max(np.abs(np.linalg.eigvals(c.Atil - np.outer(c.Lp, c.Ctil)))) < 1
+
+
+def test_t22_is_zero_and_t12_is_order_n(strut, gipsa):
+    f = np.linspace(1, 0.5 * strut.plant.fs - 1, 200)
+    for d in (strut, gipsa):
+        T11, T12, T21, T22 = youla.t_blocks(d.G, d.central, f)
+        assert np.max(np.abs(T22)) < 1e-9 * max(1.0, np.max(np.abs(T21)))
+        assert np.max(np.abs(T21)) > 0.1  # the test above is not vacuous
+        # The step's T12 is (A + B F_x, B, Ce): the same as the full interconnection's.
+        from ykgen.plant import StateSpace
+        t12 = StateSpace(d.A_cl, d.G.B, d.G.C, d.G.dt).freqresp(f)
+        np.testing.assert_allclose(t12, T12, rtol=1e-7, atol=1e-12)
+
+
+def test_lqg_shapes_the_loop_near_the_natural_frequency(strut):
+    c = strut.central
+    T11 = youla.t_blocks(strut.G, c, [c.ref_frequency_hz])[0][0]
+    assert 20 * np.log10(abs(T11)) < -3.0  # the paper's Fig. 12: attenuation at the suspension mode

@@ -1,0 +1,115 @@
+"""Plant models: the built-in strut's physics, the GIPSA data, user model formats."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.signal
+
+from ykgen import plant, models, realization
+from ykgen.errors import YkgenError
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "gipsa_active_suspension.toml"
+
+
+def test_strut_modes_where_the_paper_puts_them():
+    p = plant.strut()
+    f = p.notes["suspension_mode_hz"]
+    assert 20 <= f <= 60
+    i = p.notes["mechanical_modes_hz"].index(f)
+    assert p.notes["mechanical_damping"][i] < 0.05  # lightly damped: passive isolation amplifies
+    structural = [m for m in p.notes["mechanical_modes_hz"] if m > f]
+    assert len(structural) >= 2 and min(structural) > 150
+    # the primary path amplifies at the suspension mode (above its low-frequency level)
+    g = np.abs(p.primary.freqresp([5.0, f]))
+    assert g[1] > 3 * g[0]
+
+
+def test_strut_is_zoh_discretized_and_strictly_proper():
+    p = plant.strut()
+    assert p.fs == 2000.0
+    assert np.max(np.abs(p.secondary.poles())) < 1
+    # strictly proper by construction (no D); the DC gain of force on a free payload is ~0
+    assert abs(p.secondary.freqresp(0.0)[0]) < 1e-6 * np.max(np.abs(p.secondary.freqresp(np.linspace(1, 999, 500))))
+
+
+def test_gipsa_facts_from_the_data_file():
+    p = plant.gipsa()
+    assert p.fs == 800.0
+    assert abs(np.max(np.abs(p.secondary.poles())) - 0.9949) < 1e-4
+    assert abs(np.max(np.abs(p.primary.poles())) - 0.9981) < 1e-4
+    num = np.array(plant.tomllib.loads(plant._resource_text("ykgen.data", "gipsa_active_suspension.toml"))["secondary"]["num"])
+    z = np.roots(np.trim_zeros(num, "f"))
+    assert np.sum(np.abs(z) > 1 + 1e-9) == 9
+    assert np.sum(np.abs(z - 1) < 1e-3) == 2
+    # the model's frequency response equals the polynomials' (freqz), so tf2ss lost nothing
+    data = plant.tomllib.loads(plant._resource_text("ykgen.data", "gipsa_active_suspension.toml"))
+    w, h = scipy.signal.freqz(data["secondary"]["num"], data["secondary"]["den"], worN=np.linspace(0.01, 3.1, 50))
+    np.testing.assert_allclose(p.secondary.freqresp(w / (2 * np.pi) * 800.0), h, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.skipif(not SHARED.exists(), reason="shared/ is not beside the checkout")
+def test_packaged_gipsa_copy_is_verbatim():
+    assert plant._resource_text("ykgen.data", "gipsa_active_suspension.toml") == SHARED.read_text()
+
+
+def test_modal_realization_preserves_the_response():
+    for p in (plant.strut(), plant.gipsa()):
+        s = p.secondary
+        m = realization.modal_form(s.A, [s.B])
+        s2 = plant.StateSpace(m.A, m.to_modal(s.B), m.from_modal(s.C), s.dt)
+        f = np.linspace(1, 0.5 * p.fs - 1, 300)
+        np.testing.assert_allclose(s2.freqresp(f), s.freqresp(f), rtol=1e-7, atol=1e-12)
+    # GIPSA's three poles at the origin (more numerator than denominator terms) form one
+    # Jordan block: a small dense block in the modal form.
+    assert realization.modal_form(plant.gipsa().secondary.A, [plant.gipsa().secondary.B]).n_dense == 3
+
+
+def _user_sys():
+    A = np.array([[0.9, 0.2], [-0.2, 0.9]])
+    return A, np.array([1.0, 0.0]), np.array([0.0, 0.5]), 1e-3
+
+
+def test_user_models_npz_mat_control_inline(tmp_path):
+    import control
+    A, B, C, dt = _user_sys()
+    ref = plant.StateSpace(A, B, C, dt)
+    f = np.array([1.0, 50.0, 200.0])
+    np.savez(tmp_path / "m.npz", A=A, B=B.reshape(-1, 1), C=C.reshape(1, -1), D=0.0, dt=dt)
+    scipy.io.savemat(tmp_path / "m.mat", {"A": A, "B": B.reshape(-1, 1), "C": C.reshape(1, -1), "Ts": dt})
+    num, den = [0.0, 0.5, -0.3], [1.0, -1.2, 0.5]
+    scipy.io.savemat(tmp_path / "tf.mat", {"B": np.array([num]), "A": np.array([den]), "Ts": dt})
+    for src in ({"file": "m.npz"}, {"file": "m.mat"}):
+        m = models.from_source(src, "secondary", base_dir=tmp_path)
+        np.testing.assert_allclose(m.freqresp(f), ref.freqresp(f), rtol=1e-12)
+    m = models.from_source({"file": "tf.mat"}, "secondary", base_dir=tmp_path)
+    _, h = scipy.signal.freqz(num, den, worN=2 * np.pi * f * dt)
+    np.testing.assert_allclose(m.freqresp(f), h, rtol=1e-10)
+    m = models.from_source({"num": num, "den": den, "sample_rate_hz": 1 / dt}, "secondary")
+    np.testing.assert_allclose(m.freqresp(f), h, rtol=1e-10)
+    sys = control.ss(A, B.reshape(-1, 1), C.reshape(1, -1), 0, dt)
+    np.testing.assert_allclose(models.from_control(sys).freqresp(f), ref.freqresp(f), rtol=1e-12)
+    np.testing.assert_allclose(models.from_control(control.tf(sys)).freqresp(f), ref.freqresp(f), rtol=1e-9)
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(D=0.3), "direct feedthrough"),
+    (dict(B=np.ones(3)), "B must be 2x1"),
+    (dict(C=np.array([0.0, np.nan])), "non-finite"),
+    (dict(dt=0.0), "sampling period"),
+])
+def test_bad_models(kw, msg):
+    A, B, C, dt = _user_sys()
+    args = dict(A=A, B=B, C=C, D=0.0, dt=dt)
+    args.update(kw)
+    with pytest.raises(YkgenError, match=msg):
+        plant.from_ss(**args)
+
+
+def test_feedthrough_with_computational_delay():
+    A, B, C, dt = _user_sys()
+    m = plant.from_ss(A, B, C, 0.3, dt, delay=True)
+    ref = plant.StateSpace(A, B, C, dt)
+    f = np.array([3.0, 80.0])
+    z = np.exp(2j * np.pi * f * dt)
+    np.testing.assert_allclose(m.freqresp(f), (ref.freqresp(f) + 0.3) / z, rtol=1e-12)

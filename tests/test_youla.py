@@ -1,0 +1,75 @@
+"""The interpolation condition, the Q bases and F(z)."""
+import warnings
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from ykgen import youla
+from ykgen.errors import YkgenError
+
+
+@pytest.mark.parametrize("tones", [[35.0, 70.0, 105.0], [60.0, 65.0], [40.0]])
+def test_theta_star_puts_transmission_zeros_at_the_tones(strut, tones):
+    d = strut
+    th = youla.theta_star(d.G, d.central, d.basis, d.Fz, tones)
+    S = youla.sensitivity(d.G, d.central, d.basis, d.Fz, th, tones)
+    assert np.max(np.abs(S)) < 1e-8
+    # Not zero everywhere: 3 Hz away the loop passes the disturbance.
+    S_near = youla.sensitivity(d.G, d.central, d.basis, d.Fz, th, np.array(tones) + 3.0)
+    assert np.min(np.abs(S_near)) > 1e-3
+
+
+def test_theta_star_zeros_of_the_realized_closed_loop(strut):
+    """Independent of the frequency-response path: realize Q as a state space, close the loop
+    and ask scipy for the transmission zeros of w_d -> e."""
+    d = strut
+    tones = [35.0, 70.0, 105.0]
+    # A delay basis makes Q an exact FIR times F(z): Q(z^-1) = F(z^-1) sum theta_q z^(1-q).
+    b = youla.Basis("delay", 6)
+    th = youla.theta_star(d.G, d.central, b, d.Fz, tones)
+    fnum, fden = scipy.signal.ss2tf(d.Fz.A, d.Fz.B.reshape(-1, 1), d.Fz.C.reshape(1, -1), [[0.0]])
+    qnum = np.convolve(np.ravel(fnum), th)
+    qden = np.concatenate([np.ravel(fden), np.zeros(len(th) - 1)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+        Aq, Bq, Cq, Dq = scipy.signal.tf2ss(qnum, qden)
+    A, B, C, _ = youla.interconnection(d.G, d.central)
+    n1, nq = A.shape[0], Aq.shape[0]
+    # Close y_Q = Q eps, eps = C[1] x + w_d; e = C[0] x + w_d.
+    B1 = B[:, 1:2]
+    Acl = np.block([[A + B1 @ Dq @ C[1:2], B1 @ Cq], [Bq @ C[1:2], Aq]])
+    Bcl = np.concatenate([B[:, 0] + (B1 @ Dq).ravel(), Bq.ravel()])
+    Ccl = np.concatenate([C[0], np.zeros(nq)])
+    z = np.exp(2j * np.pi * np.array(tones) * d.G.dt)
+    resp = [Ccl @ np.linalg.solve(zi * np.eye(n1 + nq) - Acl, Bcl) + 1.0 for zi in z]
+    assert np.max(np.abs(resp)) < 1e-6
+    assert np.max(np.abs(np.linalg.eigvals(Acl))) < 1  # and the loop with theta* is stable
+
+
+def test_n_q_too_small_for_the_tones(strut):
+    with pytest.raises(YkgenError, match="n_q = 4 is too small for 3 tones"):
+        youla.theta_star(strut.G, strut.central, youla.Basis("laguerre", 4, pole=0.8), strut.Fz, [35, 70, 105])
+
+
+def test_lowpass_is_strictly_proper_with_unit_dc_gain():
+    F = youla.lowpass(150.0, 1 / 2000, 4)
+    assert abs(F.freqresp(0.0)[0] - 1.0) < 1e-9
+    # strictly proper: first Markov parameter C B and D = 0 -> impulse response starts at k = 1
+    assert abs(F.freqresp(999.99)[0]) < 0.05
+    assert np.max(np.abs(np.linalg.eigvals(F.A))) < 1
+
+
+def test_laguerre_basis_is_orthonormal():
+    b = youla.Basis("laguerre", 6, pole=0.7)
+    w = np.linspace(-np.pi, np.pi, 20001)[:-1]
+    Bz = b.freqresp(np.exp(1j * w))
+    G = (Bz.conj().T @ Bz).real / len(w)
+    np.testing.assert_allclose(G, np.eye(6), atol=1e-6)
+
+
+def test_delay_bases_are_delays():
+    b = youla.Basis("spaced_delay", 4, spacing=3)
+    z = np.exp(1j * 0.3)
+    np.testing.assert_allclose(b.freqresp(z)[0], z ** -np.array([0, 3, 6, 9]))
+    assert youla.Basis("delay", 4, spacing=9).spacing == 1
