@@ -1,0 +1,142 @@
+"""The command line: examples, simulate --json, and bad input (exit 2, a message naming the
+file, the key and the problem, nothing written)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+
+from ykgen.cli import main
+
+
+def run(*args):
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", *map(str, args)], capture_output=True, text=True)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_examples_list_and_print(capsys):
+    assert main(["examples"]) == 0
+    out = capsys.readouterr().out
+    assert "strut" in out and "gipsa" in out
+    assert main(["examples", "gipsa"]) == 0
+    text = capsys.readouterr().out
+    assert 'example = "gipsa"' in text
+
+
+def test_printed_example_is_a_working_design_file(tmp_path, capsys):
+    main(["examples", "strut"])
+    f = tmp_path / "mine.toml"
+    f.write_text(capsys.readouterr().out)
+    assert main(["design", str(f)]) == 0
+    assert "theta*" in capsys.readouterr().out
+
+
+def test_simulate_json(tmp_path):
+    out = tmp_path / "m.json"
+    code, stdout, err = run("simulate", "gipsa", "--scenario", "one_tone", "--json", out)
+    assert code == 0, err
+    doc = json.loads(out.read_text())
+    seg = doc["scenarios"][0]["segments"][0]
+    assert doc["plant"] == "gipsa" and doc["sample_rate_hz"] == 800.0
+    for k in ("sigma_on", "sigma_off", "attenuation_db", "tone_suppression_db", "max_amplification_db", "response_time_s"):
+        assert k in seg
+    assert abs(seg["attenuation_db"] - 20 * np.log10(seg["sigma_on"] / seg["sigma_off"])) < 1e-9
+    assert "one_tone" in stdout and "20 lg(On/Off)" in stdout
+
+
+BASE = """name = "t"
+[plant]
+{plant}
+{extra}
+"""
+
+
+def _write(tmp_path, text, name="d.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _npz(tmp_path, name, **arrays):
+    np.savez(tmp_path / name, **arrays)
+    return name
+
+
+A2 = np.array([[0.9, 0.2], [-0.2, 0.9]])
+
+BAD = [
+    # (design text, expected fragments of the message)
+    (BASE.format(plant='example = "strut"', extra="[central]\nbogus = 1"), ["central.bogus", "unknown key"]),
+    (BASE.format(plant='example = "strut"', extra="[bogus]\nx = 1"), ["bogus", "unknown section"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\nn_q = 4\ntones_hz = [35.0, 70.0, 105.0]"), ["n_q = 4 is too small for 3 tones"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting = 1.5"), ["adaptation.forgetting", "<= 1"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\nbasis = \"fourier\""), ["youla.basis", "must be one of"]),
+    (BASE.format(plant='example = "strut"', extra="[central]\ncontrol_weight = nan"), ["central.control_weight", "finite"]),
+    ('name = "int"\n[plant]\nexample = "strut"', ["name", "not a valid C identifier"]),
+    ('name = "t"\n[plant]\n', ["plant", "names no plant"]),
+    ("name = [", ["not valid TOML"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0\n[plant.primary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 2000.0", extra=""), ["sampling-rate mismatch"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.5, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0", extra=""), ["plant.secondary", "direct feedthrough"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0\nbogus = 3", extra=""), ["plant.secondary.bogus"]),
+    (BASE.format(plant='example = "strut"\nsample_rate_hz = 1000.0', extra=""), ["plant.sample_rate_hz", "mismatch"]),
+]
+
+
+@pytest.mark.parametrize("text,frags", BAD)
+def test_bad_design_files(tmp_path, text, frags):
+    p = _write(tmp_path, text)
+    out = tmp_path / "out.json"
+    code, stdout, err = run("simulate", p, "--json", out)
+    assert code == 2, (stdout, err)
+    assert "Traceback" not in err
+    assert str(p) in err
+    for f in frags:
+        assert f in err, err
+    assert not out.exists()
+    assert [x.name for x in tmp_path.iterdir()] == ["d.toml"]
+
+
+def test_model_file_errors(tmp_path):
+    # not stabilizable: an unstable mode the command does not reach
+    _npz(tmp_path, "ns.npz", A=np.diag([1.2, 0.5]), B=np.array([[0.0], [1.0]]), C=np.array([[1.0, 1.0]]), D=0.0, dt=1e-3)
+    # not detectable: an unstable mode the measurement does not see
+    _npz(tmp_path, "nd.npz", A=np.diag([1.2, 0.5]), B=np.array([[1.0], [1.0]]), C=np.array([[0.0, 1.0]]), D=0.0, dt=1e-3)
+    _npz(tmp_path, "nan.npz", A=np.array([[np.nan]]), B=np.array([[1.0]]), C=np.array([[1.0]]), D=0.0, dt=1e-3)
+    _npz(tmp_path, "shape.npz", A=A2, B=np.ones((3, 1)), C=np.ones((1, 2)), D=0.0, dt=1e-3)
+    scipy.io.savemat(tmp_path / "ff.mat", {"A": A2, "B": np.ones((2, 1)), "C": np.ones((1, 2)), "D": 0.5, "Ts": 1e-3})
+    (tmp_path / "junk.mat").write_bytes(b"not a mat file")
+    cases = {
+        "ns.npz": "not stabilizable", "nd.npz": "not detectable", "nan.npz": "non-finite",
+        "shape.npz": "B must be 2x1", "ff.mat": "direct feedthrough", "junk.mat": "cannot read model file",
+        "missing.npz": "does not exist",
+    }
+    for fname, msg in cases.items():
+        p = _write(tmp_path, BASE.format(plant=f'[plant.secondary]\nfile = "{fname}"', extra=""))
+        code, _, err = run("design", p)
+        assert code == 2 and msg in err and "Traceback" not in err and str(p) in err, (fname, err)
+
+
+def test_unwritable_json_target_fails_before_work(tmp_path):
+    code, _, err = run("simulate", "strut", "--json", tmp_path / "no" / "such" / "dir" / "m.json")
+    assert code == 2 and "does not exist" in err
+
+
+def test_unknown_scenario_and_example():
+    code, _, err = run("simulate", "strut", "--scenario", "case9")
+    assert code == 2 and "unknown scenario 'case9'" in err
+    code, _, err = run("examples", "nosuch")
+    assert code == 2 and "unknown example" in err
+
+
+def test_every_schema_key_is_documented():
+    from ykgen.config import SCHEMA, SCENARIO_KEYS
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "design-file.md").read_text()
+    for sect, keys in SCHEMA.items():
+        for k in keys:
+            full = k if not sect else f"{sect}.{k}"
+            assert f"`{full}`" in doc, full
+    for k in SCENARIO_KEYS:
+        assert f"`scenarios.NAME.{k}`" in doc, k

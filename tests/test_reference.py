@@ -1,0 +1,100 @@
+"""The reference step: operation order, precision, adaptation modes, and convergence."""
+import struct
+
+import numpy as np
+import pytest
+
+from ykgen import design as D, simulate as S
+from ykgen.reference import Regulator, seq_dot
+from conftest import bits
+
+
+def _f32(x):
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def test_seq_dot_is_sequential_float32():
+    """Independent oracle: Python doubles rounded to binary32 after every operation (exact for
+    + and * of binary32 operands, since binary64 has more than 2 x 24 + 2 bits)."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(1, 40))
+        a = (rng.standard_normal(n) * 10.0 ** rng.integers(-6, 6, n)).astype(np.float32)
+        x = (rng.standard_normal(n) * 10.0 ** rng.integers(-6, 6, n)).astype(np.float32)
+        acc = _f32(float(a[0]) * float(x[0]))
+        for i in range(1, n):
+            acc = _f32(acc + _f32(float(a[i]) * float(x[i])))
+        got = seq_dot(a, x)
+        assert got.dtype == np.float32
+        assert bits(np.float32(got)) == bits(np.float32(acc))
+
+
+def test_seq_dot_is_not_pairwise():
+    """The order matters and is the sequential one: a case where numpy's pairwise sum differs."""
+    a = np.array([1e8, 1.0, -1e8, 1.0] + [1.0] * 12, np.float32)
+    x = np.ones_like(a)
+    assert float(seq_dot(a, x)) == 13.0       # ((1e8 + 1) - 1e8) + 1 + ... in binary32
+    assert float(seq_dot(a[::-1].copy(), x)) != 13.0  # another order, another result
+
+
+def _drive(reg, ys):
+    out = []
+    for y in ys:
+        out.append(reg.output())
+        reg.update(y)
+    return np.array(out)
+
+
+def test_precision_changes_the_arithmetic(strut):
+    c = D.coefficients(strut)
+    ys = np.random.default_rng(0).standard_normal(60) * 0.05
+    u32 = _drive(Regulator(c, "float32"), ys)
+    u64 = _drive(Regulator(c, "float64"), ys)
+    assert u32.dtype == np.float32 and u64.dtype == np.float64
+    assert np.any(u32.astype(np.float64) != u64)          # really rounded differently
+    np.testing.assert_allclose(u32, u64, rtol=0, atol=1e-4 * np.max(np.abs(u64)))
+
+
+def test_command_does_not_depend_on_the_current_measurement(strut):
+    """u(k) is prepared before y(k): two runs that differ only in y(k) agree on u(k)."""
+    c = D.coefficients(strut)
+    ys = np.random.default_rng(1).standard_normal(50) * 0.05
+    r1, r2 = Regulator(c, "float64"), Regulator(c, "float64")
+    _drive(r1, ys[:30]); _drive(r2, ys[:30])
+    assert r1.output() == r2.output()
+    r1.update(ys[30]); r2.update(-ys[30] + 1.0)
+    assert r1.output() != r2.output()
+
+
+def test_frozen_adaptation_keeps_theta_and_reset_restores(strut):
+    c = D.coefficients(strut)
+    ys = np.random.default_rng(2).standard_normal(300) * 0.05
+    r = Regulator(c, "float32")
+    _drive(r, ys[:200])
+    th = r.theta.copy()
+    assert np.any(th != 0)
+    r.adapt = False
+    _drive(r, ys[200:])
+    assert np.all(bits(r.theta) == bits(th))
+    r.reset_adaptation()
+    assert np.all(r.theta == 0) and all(d == r.p0 for d in r.D)
+
+
+def test_dense_and_modal_realizations_agree(strut):
+    ys = np.random.default_rng(4).standard_normal(500) * 0.05
+    um = _drive(Regulator(D.coefficients(strut, "modal"), "float64"), ys)
+    ud = _drive(Regulator(D.coefficients(strut, "dense"), "float64"), ys)
+    np.testing.assert_allclose(um, ud, rtol=1e-6, atol=1e-9 * np.max(np.abs(ud)))
+
+
+def test_noise_free_run_converges_to_theta_star():
+    """n_q = 2 x tones makes theta* unique; with no noise and no quantization the RLS must reach it."""
+    d = D.load_design("strut", {"youla.n_q": 6, "youla.tones_hz": [35.0, 70.0, 105.0],
+                                "simulation.noise_std": 0.0, "simulation.adc_bits": 0,
+                                "simulation.dac_bits": 0, "precision": "float64"})
+    sc = S.scenario(d, "case1")
+    sc.segment_s = 8.0
+    r = S.run(d, sc)
+    th = r.theta[-1]
+    np.testing.assert_allclose(th, d.theta_star, rtol=0, atol=2e-3 * np.max(np.abs(d.theta_star)))
+    assert np.max(np.abs(d.theta_star)) > 1.0  # not trivially zero

@@ -1,0 +1,63 @@
+"""Simulation metrics: definitions checked on signals with known answers, and the scenarios."""
+import numpy as np
+import pytest
+
+from ykgen import design as D, simulate as S
+
+
+def _fake_run(e_on, e_off, tones, fs=2000.0, seg=6.0):
+    sc = S.Scenario("t", [tones], seg, 0.1, settle_s=2.0)
+    return S.Run(np.arange(len(e_on)) / fs, e_on, e_off, np.zeros_like(e_on), np.zeros((len(e_on), 1)), sc, fs)
+
+
+def test_metrics_on_known_signals():
+    fs, n = 2000.0, 12000
+    k = np.arange(n)
+    rng = np.random.default_rng(0)
+    noise = 0.001 * rng.standard_normal(n)
+    tone = 0.1 * np.sin(2 * np.pi * 50.0 * k / fs)
+    off = tone + noise
+    on = 0.001 * tone + 2.0 * noise    # tone down 60 dB, noise up 6.02 dB
+    m = S.metrics(_fake_run(on, off, [50.0]))["segments"][0]
+    assert abs(m["max_amplification_db"] - 20 * np.log10(2.0)) < 0.75  # Welch estimate spread
+    assert 50.0 < m["tone_suppression_db"]["50"] < 62.0  # 60 dB, bounded below by the noise floor
+    s_on = np.std(on[4000:]); s_off = np.std(off[4000:])
+    assert abs(m["attenuation_db"] - 20 * np.log10(s_on / s_off)) < 1e-9
+
+
+def test_response_time_definition():
+    fs, n = 2000.0, 12000
+    k = np.arange(n)
+    rng = np.random.default_rng(1)
+    noise = 0.001 * rng.standard_normal(n)
+    env = np.where(k < 400, 1.0, 0.0)   # the residual's tone vanishes at 0.2 s
+    on = 0.1 * env * np.sin(2 * np.pi * 50 * k / fs) + noise
+    m = S.metrics(_fake_run(on, noise + 0.1, [50.0]))["segments"][0]
+    # centred 50 ms RMS window: the RMS stays above 2 sigma until about 0.2 s + a bit of the window
+    assert 0.18 <= m["response_time_s"] <= 0.23
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_float32_and_float64_agree_within_1_db(strut, name):
+    sc = S.scenario(strut, name)
+    m32 = S.run(strut, sc, "float32").metrics
+    m64 = S.run(strut, sc, "float64").metrics
+    for a, b in zip(m32["segments"], m64["segments"]):
+        for key in ("attenuation_db", "max_amplification_db", "min_tone_suppression_db"):
+            assert abs(a[key] - b[key]) <= 1.0, (key, a[key], b[key])
+        # the attenuation the paper reports is there in both (more than 20 dB)
+        assert a["attenuation_db"] < -20 and b["attenuation_db"] < -20
+
+
+def test_scenarios_are_the_papers(strut):
+    assert S.scenario(strut, "case1").segments == [[35.0, 70.0, 105.0]]
+    c2 = S.scenario(strut, "case2")
+    assert c2.segments == [[60.0, 65.0], [40.0, 55.0], [55.0, 60.0]] and c2.segment_s == 5.0
+
+
+def test_true_plant_may_differ(strut):
+    d = D.load_design("strut", {"simulation.plant_frequency_scale": 1.05})
+    sc = S.scenario(d, "case2")
+    sc.segment_s = 3.0
+    m = S.run(d, sc).metrics
+    assert all(s["attenuation_db"] < -15 for s in m["segments"])
