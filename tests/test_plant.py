@@ -113,3 +113,13 @@ def test_feedthrough_with_computational_delay():
     f = np.array([3.0, 80.0])
     z = np.exp(2j * np.pi * f * dt)
     np.testing.assert_allclose(m.freqresp(f), (ref.freqresp(f) + 0.3) / z, rtol=1e-12)
+
+
+def test_perturbed_plant_shifts_the_modes():
+    p = plant.strut()
+    q = plant.perturbed(p.secondary, 1.1)
+    f = np.linspace(30, 55, 2501)
+    f0 = f[np.argmax(np.abs(p.secondary.freqresp(f)))]
+    f1 = np.linspace(33, 60, 2701)[np.argmax(np.abs(q.freqresp(np.linspace(33, 60, 2701))))]
+    assert abs(f1 / f0 - 1.1) < 0.01
+    assert plant.perturbed(p.secondary, 1.0) is p.secondary
