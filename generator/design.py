@@ -111,7 +111,7 @@ def build(cfg, base=".", file=None):
         raise e.located(file, "plant")
     tones = y["tones_hz"]
     if tones is None:
-        tones = default_tones(pl, cen)
+        tones = default_tones(pl)
     for f in tones:
         if f >= 0.5 * pl.fs:
             raise YkgenError(f"tone {f:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file, "youla.tones_hz")
@@ -132,7 +132,7 @@ def build(cfg, base=".", file=None):
                   list(tones), th, theta0, cfg, str(file))
 
 
-def default_tones(pl, cen):
+def default_tones(pl):
     """Design tones when none are given (only theta* and the report use them): case one's."""
     return [35.0, 70.0, 105.0] if pl.fs > 1500 else [60.0, 75.0, 90.0]
 

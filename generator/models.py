@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import YkgenError
-from .plant import StateSpace, from_ss, from_tf
+from .plant import from_ss, from_tf
 
 
 def from_control(sys, what="model", delay=False):
@@ -100,4 +100,3 @@ def check_same_rate(a, b, what_a, what_b, file=None):
                          f"{1 / b.dt:g} Hz", file)
 
 
-__all__ = ["from_control", "from_source", "check_same_rate", "StateSpace"]

@@ -82,13 +82,6 @@ def scenario(design, name):
                     s["plant_frequency_scale"], desc)
 
 
-def _quantize(x, bits, fs):
-    if not bits:
-        return x
-    lsb = 2.0 * fs / 2 ** bits
-    return np.clip(np.round(x / lsb) * lsb, -fs, fs - lsb)
-
-
 def disturbance(design, sc):
     """w_d at the sensor, from the tones through the primary path (or directly when the design
     has no primary path). Phases continue across segment changes."""
