@@ -204,7 +204,9 @@ def validate(raw, file=None):
     return out
 
 
-def load(path):
+def load(path, overrides=None):
+    """The checked design of a file; ``overrides`` ({"section.key": value}) are applied to the
+    parsed TOML before validation, so they are checked like the file's own keys."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -216,4 +218,14 @@ def load(path):
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise YkgenError(f"not valid TOML: {e}", path) from None
-    return validate(raw, path)
+    return validate(apply_overrides(raw, overrides), path)
+
+
+def apply_overrides(raw, overrides):
+    for k, v in (overrides or {}).items():
+        sect, _, key = k.rpartition(".")
+        dst = raw
+        for part in sect.split(".") if sect else []:
+            dst = dst.setdefault(part, {})
+        dst[key] = v
+    return raw

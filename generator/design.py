@@ -63,17 +63,14 @@ def load_design(spec, overrides=None):
     spec = str(spec)
     if spec in EXAMPLES and not Path(spec).exists():
         raw = cfgmod.tomllib.loads(example_text(spec))
-        cfg = cfgmod.validate(raw, f"example '{spec}'")
+        cfg = cfgmod.validate(cfgmod.apply_overrides(raw, overrides), f"example '{spec}'")
         base, file = ".", f"example '{spec}'"
     else:
         p = Path(spec)
         if not p.exists():
             raise YkgenError(f"no such design file, and not an example name ({', '.join(EXAMPLES)})", spec)
-        cfg = cfgmod.load(p)
+        cfg = cfgmod.load(p, overrides)
         base, file = p.parent, str(p)
-    for k, v in (overrides or {}).items():
-        sect, _, key = k.rpartition(".")
-        (cfg if not sect else cfg[sect])[key] = v
     return build(cfg, base, file)
 
 

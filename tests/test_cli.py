@@ -140,3 +140,11 @@ def test_every_schema_key_is_documented():
             assert f"`{full}`" in doc, full
     for k in SCENARIO_KEYS:
         assert f"`scenarios.NAME.{k}`" in doc, k
+
+
+def test_api_overrides_are_validated():
+    from ykgen import design as D
+    from ykgen.errors import YkgenError
+    with pytest.raises(YkgenError, match="youla.n_q"):
+        D.load_design("strut", {"youla.n_q": 0})
+    assert D.load_design("strut", {"youla.n_q": 8}).basis.n_q == 8

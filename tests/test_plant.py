@@ -1,4 +1,5 @@
 """Plant models: the built-in strut's physics, the GIPSA data, user model formats."""
+import os
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,8 @@ def test_gipsa_facts_from_the_data_file():
     np.testing.assert_allclose(p.secondary.freqresp(w / (2 * np.pi) * 800.0), h, rtol=1e-7, atol=1e-10)
 
 
-@pytest.mark.skipif(not SHARED.exists(), reason="shared/ is not beside the checkout")
+@pytest.mark.skipif(not SHARED.exists() and not os.environ.get("YKGEN_REQUIRE_SHARED"),
+                    reason="shared/ is not beside the checkout (.ci/run requires it)")
 def test_packaged_gipsa_copy_is_verbatim():
     assert plant._resource_text("ykgen.data", "gipsa_active_suspension.toml") == SHARED.read_text()
 
