@@ -144,19 +144,41 @@ def _linear(A, inputs, outputs, kind):
     return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]
 
 
+def _modal_matrix(part):
+    npair, nr, nd = part["n_pairs"], part["n_real"], part["n_dense"]
+    n = 2 * npair + nr + nd
+    A = np.zeros((n, n))
+    for i in range(npair):
+        s, w = part["pair_re"][i], part["pair_im"][i]
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[s, w], [-w, s]]
+    for i in range(nr):
+        A[2 * npair + i, 2 * npair + i] = part["real"][i]
+    if nd:
+        A[n - nd:, n - nd:] = np.asarray(part["dense"]).reshape(nd, nd)
+    return A
+
+
+def linear_matrix(part):
+    """The state matrix of a linear part's coefficients, in its own coordinates."""
+    return np.asarray(part["A"]) if part["kind"] == "dense" else _modal_matrix(part)
+
+
 def coefficients(d, realization=None):
     """The float64 coefficient set of the step (the serialized design's core)."""
     kind = realization or d.realization
     cen = d.central
     obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind)
     t12, (tB,), (tC,) = _linear(d.A_cl, [d.G.B], [d.G.C], kind)
+    # F(z) is always modal: its canonical form spans 1e-15 .. 1e11, useless in float32, and
+    # at order <= 4 the dense comparison has nothing to show there.
+    fz, (fB,), (fC,) = _linear(d.Fz.A, [d.Fz.B], [d.Fz.C], "modal")
     b = d.basis
     basis = {"kind": b.kind, "n_q": b.n_q, "spacing": b.spacing, "pole": b.pole,
              "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2)}
     return {
         "observer": obs, "obs_B": oB, "obs_L": oL, "obs_C": oC, "obs_F": oF,
         "t12": t12, "t12_B": tB, "t12_C": tC,
-        "fz_A": d.Fz.A, "fz_B": d.Fz.B, "fz_C": d.Fz.C,
+        "fz": fz, "fz_B": fB, "fz_C": fC,
         "basis": basis,
         "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
         "u_max": d.saturation, "theta0": d.theta0,

@@ -21,6 +21,9 @@ from .rls import bierman_update
 
 DTYPES = {"float32": np.float32, "float64": np.float64}
 
+#: Status bits (sticky), as the C header defines them.
+STATUS_SATURATED = 0x1
+
 
 def seq_dot(a, x):
     """a0*x0 + a1*x1 + ..., accumulated left to right in the arrays' type."""
@@ -153,7 +156,7 @@ class Regulator:
         self.obs_C, self.obs_F = arr("obs_C"), arr("obs_F")
         self.t12 = LinearPart(c["t12"], t)
         self.t12_B, self.t12_C = arr("t12_B"), arr("t12_C")
-        self.fz_A = np.asarray(c["fz_A"], np.float64).astype(t)
+        self.fz = LinearPart(c["fz"], t)
         self.fz_B, self.fz_C = arr("fz_B"), arr("fz_C")
         self.bank_c = c["basis"]
         self.inv_lambda = t(c["inv_lambda"])
@@ -175,6 +178,7 @@ class Regulator:
         self.bank_v = Bank(self.bank_c, t)
         self.reset_adaptation()
         self.eps = t(0.0)
+        self.status = 0
         self._prepare()
 
     def reset_adaptation(self):
@@ -198,7 +202,10 @@ class Regulator:
         self.r = seq_dot(self.fz_C, self.xf)
         psi = self.bank_r.output(self.r)
         self.yq = seq_dot(self.theta, psi)
-        self.u = self._sat(seq_dot(self.obs_F, self.xh) + self.yq)
+        u_raw = seq_dot(self.obs_F, self.xh) + self.yq
+        if u_raw > self.u_max or u_raw < -self.u_max:
+            self.status |= STATUS_SATURATED
+        self.u = self._sat(u_raw)
 
     def update(self, y):
         y = self.t(y)
@@ -215,7 +222,7 @@ class Regulator:
             K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
             self.theta = self.theta + np.array(K, self.t) * et
         # 3. advance the states
-        self.xf = _rows_dot(self.fz_A, self.xf) + self.fz_B * eps
+        self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()
         self.bank_v.advance()
         self.xv = self.t12.advance(self.xv, [(self.t12_B, self.r)])
@@ -233,4 +240,7 @@ class Regulator:
             "xh": self.xh.copy(),
             "xv": self.xv.copy(), "xc": self.xc.copy(), "xf": self.xf.copy(),
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
+            "psi": self.bank_r.psi.copy(),
+            "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
+            "status": np.array([self.status], np.uint32),
         }

@@ -118,11 +118,14 @@ class Run:
     metrics: dict = field(default_factory=dict)
 
 
-def run(design, sc, precision=None, record_states=False):
-    """Simulate the scenario with the regulator on and off; returns a Run with metrics."""
+def run(design, sc, precision=None, record_states=False, on_sample=None, regulator=None):
+    """Simulate the scenario with the regulator on and off; returns a Run with metrics.
+    ``on_sample(k, y, reg)``, if given, is called after each update with the measurement the
+    regulator consumed (after the ADC), e.g. to run a compiled regulator in lockstep.
+    ``regulator``: a fresh reference Regulator to use (default: one built from the design)."""
     precision = precision or design.precision
     from .design import coefficients
-    reg = Regulator(coefficients(design), precision)
+    reg = regulator if regulator is not None else Regulator(coefficients(design), precision)
     wd = disturbance(design, sc)
     n = wd.shape[0]
     rng = np.random.default_rng(sc.seed + 1000)
@@ -146,6 +149,8 @@ def run(design, sc, precision=None, record_states=False):
         if lsb_a:
             y = min(max(round(y / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
         reg.update(y)
+        if on_sample is not None:
+            on_sample(k, y, reg)
         x = A @ x + B * u
         u_log[k] = u
         th[k] = reg.theta

@@ -1,0 +1,208 @@
+/*
+ * ykrt.h: the hand-written runtime of ykgen regulators (C99, no heap, no recursion, no libm).
+ *
+ * Every function is static: a generated NAME.c defines YKRT_REAL (float or double) and
+ * YKRT_LAGUERRE or YKRT_DELAY (the basis bank it uses), and includes this file once, so two regulators of different precision or prefix link into one
+ * program without clashes, and the compiler sees each call with its constant dimensions.
+ *
+ * The order of every floating-point operation is part of the contract with the Python
+ * reference model (generator/reference.py and generator/rls.py), which performs the same
+ * IEEE-754 operations in the same order. Compile with -ffp-contract=off (and never with
+ * fast-math); the pragma below says the same to compilers that honour it.
+ */
+#ifndef YKRT_H
+#define YKRT_H
+
+#ifndef YKRT_REAL
+#error "define YKRT_REAL (float or double) before including ykrt.h"
+#endif
+
+/* gcc does not implement this pragma (it warns under -Wall) and needs -ffp-contract=off. */
+#if !defined(__GNUC__) || defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
+typedef YKRT_REAL ykrt_real;
+
+/* a[0]*x[0] + a[1]*x[1] + ..., left to right, starting from the first product (n >= 1). */
+static ykrt_real ykrt_dot(int n, const ykrt_real *a, const ykrt_real *x)
+{
+    ykrt_real acc = a[0] * x[0];
+    int i;
+    for (i = 1; i < n; ++i) {
+        acc = acc + a[i] * x[i];
+    }
+    return acc;
+}
+
+/* out = A x for a dense row-major n x n block, each row as ykrt_dot. */
+static void ykrt_dense(int n, const ykrt_real *A, const ykrt_real *x, ykrt_real *out)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        out[i] = ykrt_dot(n, A + i * n, x);
+    }
+}
+
+/*
+ * out = A x in the real modal form: np pairs [[s, w], [-w, s]], then nr real poles, then one
+ * dense nd x nd block. Pair rows: s*x_e + w*x_o and s*x_o - w*x_e.
+ */
+static void ykrt_modal(int np, int nr, int nd, const ykrt_real *re, const ykrt_real *im,
+                       const ykrt_real *real, const ykrt_real *dense, const ykrt_real *x,
+                       ykrt_real *out)
+{
+    int i;
+    for (i = 0; i < np; ++i) {
+        const ykrt_real xe = x[2 * i];
+        const ykrt_real xo = x[2 * i + 1];
+        out[2 * i] = re[i] * xe + im[i] * xo;
+        out[2 * i + 1] = re[i] * xo - im[i] * xe;
+    }
+    for (i = 0; i < nr; ++i) {
+        out[2 * np + i] = real[i] * x[2 * np + i];
+    }
+    if (nd > 0) {
+        ykrt_dense(nd, dense, x + 2 * np + nr, out + 2 * np + nr);
+    }
+}
+
+/* x[i] = x[i] + b[i]*s */
+static void ykrt_axpy(int n, const ykrt_real *b, ykrt_real s, ykrt_real *x)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        x[i] = x[i] + b[i] * s;
+    }
+}
+
+static void ykrt_copy(int n, const ykrt_real *src, ykrt_real *dst)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        dst[i] = src[i];
+    }
+}
+
+#ifdef YKRT_LAGUERRE
+/*
+ * Laguerre bank, output: p = a*p_prev + r; psi_0 = g*p; psi_q+1 = s_q - a*psi_q.
+ * state = [p_prev, s_0 .. s_nq-2]. Returns p (kept until the advance).
+ */
+static ykrt_real ykrt_laguerre_out(int nq, ykrt_real a, ykrt_real g, const ykrt_real *state,
+                                   ykrt_real r, ykrt_real *psi)
+{
+    const ykrt_real p = a * state[0] + r;
+    int q;
+    psi[0] = g * p;
+    for (q = 0; q + 1 < nq; ++q) {
+        psi[q + 1] = state[1 + q] - a * psi[q];
+    }
+    return p;
+}
+
+/* Laguerre bank, advance: p_prev = p; s_q = a*s_q + c*psi_q. */
+static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
+                              const ykrt_real *psi, ykrt_real *state)
+{
+    int q;
+    state[0] = p;
+    for (q = 0; q + 1 < nq; ++q) {
+        state[1 + q] = a * state[1 + q] + c * psi[q];
+    }
+}
+
+#endif /* YKRT_LAGUERRE */
+
+#ifdef YKRT_DELAY
+/*
+ * Delay bank (taps every `spacing` samples) on a circular buffer of len = (nq-1)*spacing
+ * inputs, so that no sample copies the whole buffer (and no compiler turns a shift loop into
+ * memmove). Logical element j (j = 0 the newest, r(k-1)) is buf[(head + j) % len].
+ * Output: psi_0 = r, psi_q = logical[q*spacing - 1].
+ */
+static void ykrt_delay_out(int nq, int spacing, int len, const ykrt_real *buf, int head,
+                           ykrt_real r, ykrt_real *psi)
+{
+    int q;
+    psi[0] = r;
+    for (q = 1; q < nq; ++q) {
+        psi[q] = buf[(head + q * spacing - 1) % len];
+    }
+}
+
+/* Delay bank, advance: r becomes the newest element. Returns the new head. */
+static int ykrt_delay_adv(int len, ykrt_real r, ykrt_real *buf, int head)
+{
+    if (len == 0) {
+        return 0;
+    }
+    head = (head + len - 1) % len;
+    buf[head] = r;
+    return head;
+}
+
+#endif /* YKRT_DELAY */
+
+/* Packed strictly-upper U: element (i, j), i < j, at j*(j-1)/2 + i (column by column). */
+#define YKRT_UIDX(i, j) ((j) * ((j) - 1) / 2 + (i))
+
+/*
+ * Bierman's U-D update of P = U D U^T with forgetting (see generator/rls.py for the order):
+ * f = U^T phi, g = D f, beta_0 = 1; per j: beta' = beta + f_j g_j, inv' = 1/beta',
+ * D_j = min(((D_j beta) inv') inv_lambda, d_max), mu = -(f_j inv),
+ * U_ij += k_i mu, k_i += U_ij(old) g_j for i < j, k_j = g_j. Gain K = k * inv_n.
+ * n divisions; f, g and k are caller-provided work arrays of n elements.
+ */
+static void ykrt_ud_update(int n, ykrt_real *U, ykrt_real *D, const ykrt_real *phi,
+                           ykrt_real inv_lambda, ykrt_real d_max, ykrt_real *f, ykrt_real *g,
+                           ykrt_real *k)
+{
+    ykrt_real beta = (ykrt_real)1;
+    ykrt_real inv = (ykrt_real)1;
+    int i, j;
+    for (j = 0; j < n; ++j) {
+        ykrt_real acc = phi[j];
+        for (i = 0; i < j; ++i) {
+            acc = acc + U[YKRT_UIDX(i, j)] * phi[i];
+        }
+        f[j] = acc;
+    }
+    for (j = 0; j < n; ++j) {
+        g[j] = D[j] * f[j];
+    }
+    for (j = 0; j < n; ++j) {
+        const ykrt_real fj = f[j];
+        const ykrt_real gj = g[j];
+        const ykrt_real beta_new = beta + fj * gj;
+        const ykrt_real inv_new = (ykrt_real)1 / beta_new;
+        const ykrt_real d = ((D[j] * beta) * inv_new) * inv_lambda;
+        const ykrt_real mu = -(fj * inv);
+        D[j] = (d <= d_max) ? d : d_max;
+        for (i = 0; i < j; ++i) {
+            const ykrt_real uij = U[YKRT_UIDX(i, j)];
+            U[YKRT_UIDX(i, j)] = uij + k[i] * mu;
+            k[i] = k[i] + uij * gj;
+        }
+        k[j] = gj;
+        beta = beta_new;
+        inv = inv_new;
+    }
+    for (j = 0; j < n; ++j) {
+        k[j] = k[j] * inv;
+    }
+}
+
+/* Clip to [-umax, umax] by comparisons (NaN passes through, as in the reference). */
+static ykrt_real ykrt_sat(ykrt_real u, ykrt_real umax)
+{
+    if (u > umax) {
+        return umax;
+    }
+    if (u < -umax) {
+        return -umax;
+    }
+    return u;
+}
+
+#endif /* YKRT_H */

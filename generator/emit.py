@@ -1,0 +1,247 @@
+"""C emission: the design's coefficients rounded to the working type, serialized to JSON with
+a hash, rendered through the jinja2 templates beside the hand-written runtime.
+
+Output of ``generate(design, outdir)`` (deterministic: the same design gives the same bytes):
+    NAME.h, NAME.c     the public API and the design-specific data and glue
+    ykrt.h             the runtime, copied from c_runtime/
+    NAME.json          the serialized design the templates render from; its sha256 is
+                       NAME_DESIGN_HASH in NAME.h
+    NAME.cmake         a CMake fragment; README.md for the firmware engineer
+Files are written to a temporary directory beside ``outdir`` and renamed into place.
+"""
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from . import __version__
+from .design import coefficients, linear_matrix
+from .errors import YkgenError
+from .reference import DTYPES
+
+RUNTIME_FILES = ("ykrt.h",)
+
+
+def literal(v, precision):
+    """A C literal that parses back to exactly v's bits in the working type."""
+    t = DTYPES[precision]
+    x = t(v)
+    if not np.isfinite(x):
+        raise YkgenError(f"a coefficient ({float(v):.6g}) does not fit in {precision}")
+    text = ("%.9g" if precision == "float32" else "%.17g") % float(x)
+    if not any(ch in text for ch in ".en"):
+        text += ".0"
+    back = t(float(text))
+    if back.tobytes() != x.tobytes():  # cannot happen for %.9g / %.17g; a guard all the same
+        raise YkgenError(f"internal: literal {text} does not round-trip")
+    return text + ("f" if precision == "float32" else "")
+
+
+def rounded(coeffs, precision):
+    """Every coefficient rounded to the working type (as float64 numbers, exactly)."""
+    t = DTYPES[precision]
+
+    def r(x):
+        if isinstance(x, dict):
+            return {k: r(v) for k, v in x.items()}
+        if isinstance(x, str) or isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+            return x
+        a = np.asarray(x, dtype=np.float64)
+        return a.astype(t).astype(np.float64)
+
+    out = r(coeffs)
+    for k in ("n_pairs", "n_real", "n_dense"):
+        for part in ("observer", "t12", "fz"):
+            if k in out[part]:
+                out[part][k] = int(coeffs[part][k])
+    out["basis"]["n_q"] = int(coeffs["basis"]["n_q"])
+    out["basis"]["spacing"] = int(coeffs["basis"]["spacing"])
+    return out
+
+
+def _tolist(x):
+    if isinstance(x, dict):
+        return {k: _tolist(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    return x
+
+
+def serialize(design, precision=None):
+    """The serialized design (a dict) and its hash."""
+    precision = precision or design.precision
+    c = rounded(coefficients(design), precision)
+    doc = {
+        "ykgen": __version__, "name": design.name, "precision": precision,
+        "realization": design.realization, "plant": design.plant.name,
+        "sample_rate_hz": design.plant.fs,
+        "coefficients": _tolist(c),
+        "design": {"tones_hz": list(design.tones_hz), "theta_star": design.theta_star.tolist(),
+                   "forgetting": design.forgetting, "p0": design.p0, "d_max": design.d_max,
+                   "saturation": design.saturation, "basis": design.basis.kind,
+                   "n_q": design.basis.n_q},
+    }
+    canon = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return doc, hashlib.sha256(canon.encode()).hexdigest()
+
+
+def check_precision(design, coeffs):
+    """Refuse a precision whose rounding moves a pole of the regulator onto or outside the unit
+    circle (observer loop with the design plant, the T12 filters, F(z), the Laguerre pole)."""
+    G = design.G
+    Ao = linear_matrix(coeffs["observer"])
+    B, L, C, F = (np.asarray(coeffs[k]) for k in ("obs_B", "obs_L", "obs_C", "obs_F"))
+    n, N = G.n, Ao.shape[0]
+    cl = np.block([[G.A, np.outer(G.B, F)], [np.outer(L, G.C), Ao + np.outer(B, F) - np.outer(L, C)]])
+    checks = {
+        "the closed loop of the plant and the central controller": cl,
+        "the T12 filters": linear_matrix(coeffs["t12"]),
+        "F(z)": linear_matrix(coeffs["fz"]),
+    }
+    for what, A in checks.items():
+        rho = np.max(np.abs(np.linalg.eigvals(A))) if A.size else 0.0
+        if not rho < 1.0:
+            raise YkgenError(f"precision {design.precision}: rounding the coefficients moves a pole of "
+                             f"{what} to |z| = {rho:.9f}; use float64 or the modal realization")
+    if coeffs["basis"]["kind"] == "laguerre" and not abs(coeffs["basis"]["pole"]) < 1.0:
+        raise YkgenError(f"precision {design.precision}: the Laguerre pole rounds onto the unit circle")
+
+
+def _arr(name, values, precision):
+    v = np.atleast_1d(np.asarray(values, float)).ravel()
+    if v.size == 0:
+        v = np.zeros(1)  # C has no empty arrays; the element is never read
+    return {"name": name, "size": v.size, "body": ", ".join(literal(x, precision) for x in v)}
+
+
+def _linear_part(prefix, part, state, n_macro, inputs, precision, arrays, name):
+    if part["kind"] == "dense":
+        arrays.append(_arr(f"{prefix}_A", part["A"], precision))
+        call = f"ykrt_dense({n_macro}, {name}_{prefix}_A, s->{state}, tmp);"
+    else:
+        arrays.append(_arr(f"{prefix}_re", part["pair_re"], precision))
+        arrays.append(_arr(f"{prefix}_im", part["pair_im"], precision))
+        arrays.append(_arr(f"{prefix}_real", part["real"], precision))
+        arrays.append(_arr(f"{prefix}_dense", part["dense"], precision))
+        call = (f"ykrt_modal({part['n_pairs']}, {part['n_real']}, {part['n_dense']}, {name}_{prefix}_re, "
+                f"{name}_{prefix}_im, {name}_{prefix}_real, {name}_{prefix}_dense, s->{state}, tmp);")
+    return {"call": call, "n": n_macro, "state": state,
+            "inputs": [{"vec": v, "scalar": s} for v, s in inputs]}
+
+
+def render(design, precision=None):
+    """{filename: text} of everything ``generate`` writes."""
+    precision = precision or design.precision
+    doc, h = serialize(design, precision)
+    c = doc["coefficients"]
+    check_precision(design, c)
+    name, NAME = design.name, design.name.upper()
+    real = "float" if precision == "float32" else "double"
+    arrays = []
+    for k in ("obs_B", "obs_L", "obs_C", "obs_F", "t12_B", "t12_C", "fz_B", "fz_C", "theta0"):
+        arrays.append(_arr(k, c[k], precision))
+    linear = [
+        _linear_part("fz", c["fz"], "xf", f"{NAME}_NF", [("fz_B", "eps")], precision, arrays, name),
+        _linear_part("t12", c["t12"], "xv", f"{NAME}_NT", [("t12_B", "s->r")], precision, arrays, name),
+        _linear_part("t12", c["t12"], "xc", f"{NAME}_NT", [("t12_B", "s->yq")], precision, [], name),
+        _linear_part("obs", c["observer"], "xh", f"{NAME}_N", [("obs_B", "s->u"), ("obs_L", "eps")],
+                     precision, arrays, name),
+    ]
+    b = c["basis"]
+    nq = b["n_q"]
+    bank_len = nq if b["kind"] == "laguerre" else (nq - 1) * b["spacing"]
+    consts = [{"name": "umax", "value": literal(c["u_max"], precision)},
+              {"name": "p0", "value": literal(c["p0"], precision)},
+              {"name": "d_max", "value": literal(c["d_max"], precision)},
+              {"name": "inv_lambda", "value": literal(c["inv_lambda"], precision)}]
+    if b["kind"] == "laguerre":
+        consts += [{"name": "pole", "value": literal(b["pole"], precision)},
+                   {"name": "gain", "value": literal(b["gain"], precision)},
+                   {"name": "allpass", "value": literal(b["allpass_gain"], precision)}]
+    N, NT, NF = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"])
+    ctx = dict(name=name, NAME=NAME, version=__version__, hash=h, plant=design.plant.name,
+               fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision=precision,
+               realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
+               NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
+               spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
+               tmp_size=max(N, NT, NF))
+    env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined, autoescape=False)
+    files = {
+        f"{name}.h": env.get_template("header.h.j2").render(**ctx),
+        f"{name}.c": env.get_template("source.c.j2").render(**ctx),
+        f"{name}.json": json.dumps(dict(doc, hash=h), indent=1, sort_keys=True) + "\n",
+        f"{name}.cmake": env.get_template("cmake.j2").render(**ctx),
+        "README.md": env.get_template("readme.md.j2").render(**ctx, flops=flop_count(c)),
+    }
+    for f in RUNTIME_FILES:
+        files[f] = resources.files("ykgen.c_runtime").joinpath(f).read_text()
+    return files
+
+
+def _template(name):
+    # ykgen.templates is its own package (the design card's top-level templates/ folder).
+    return resources.files("ykgen.templates").joinpath(name).read_text()
+
+
+def flop_count(c):
+    """Floating-point operations of one output + update, as designed (for the firmware README
+    and the sizing report)."""
+    def lin(part, n, n_inputs):
+        if part["kind"] == "dense":
+            body = 2 * n * n - n
+        else:
+            np2, nr, nd = 2 * part["n_pairs"], part["n_real"], part["n_dense"]
+            body = 3 * np2 + nr + nd * (2 * nd - 1)
+        return body + 2 * n * n_inputs
+    N, NT, NF, nq = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"]), c["basis"]["n_q"]
+    dot = lambda n: 2 * n - 1  # noqa: E731
+    bank = (2 + 2 * (nq - 1)) if c["basis"]["kind"] == "laguerre" else 0
+    bank_adv = 2 * (nq - 1) * 3 // 2 if c["basis"]["kind"] == "laguerre" else 0
+    ud = nq * (nq - 1) + nq + (nq * 8) + nq * (nq - 1) * 2 + nq
+    total = (1 + dot(N)            # eps
+             + 2 * dot(NT)         # v, c
+             + 2 * bank + nq       # both banks' outputs, phi
+             + 2 + dot(nq) + ud + 2 * nq   # e0, e~, U-D, theta
+             + lin(c["fz"], NF, 1) + 2 * bank_adv
+             + 2 * lin(c["t12"], NT, 1) + lin(c["observer"], N, 2)
+             + dot(NF) + dot(nq) + dot(N) + 1 + 2)  # prepare
+    return int(total)
+
+
+def generate(design, outdir, precision=None):
+    """Render and write atomically: a temporary directory beside ``outdir``, then a rename.
+    An existing ``outdir`` is replaced only once the new files are complete."""
+    files = render(design, precision)
+    out = Path(outdir)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise YkgenError(f"cannot write '{out}': the directory '{parent}' does not exist")
+    if out.exists() and not out.is_dir():
+        raise YkgenError(f"cannot write '{out}': it exists and is not a directory")
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+    except OSError as e:
+        raise YkgenError(f"cannot write '{out}': {e.strerror}") from None
+    try:
+        for fname, text in files.items():
+            (tmp / fname).write_text(text)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
+            os.rename(out, old / "x")
+            os.rename(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, out)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise YkgenError(f"cannot write '{out}': {e.strerror}") from None
+    return sorted(files)

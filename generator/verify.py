@@ -1,0 +1,272 @@
+"""Bit-for-bit verification of the emitted C against the reference model.
+
+The generated files are compiled through cffi with the host C compiler
+(``-std=c99 -O2 -ffp-contract=off``) and run in lockstep with the Python reference: the same
+measurement every sample, then every state compared as bits (command, theta, U, D, observer,
+T12 filters, F(z), both basis banks, the prepared Q output and the status word). NaNs compare
+equal to NaNs of any payload (x86 and ARM differ in the default NaN); everything else by bits.
+"""
+import importlib.util
+import itertools
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import YkgenError
+from .reference import DTYPES, Regulator
+
+CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
+_counter = itertools.count()
+
+FIELDS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "r", "yq",
+          "p_r", "status")
+
+
+def _dims(header_text, NAME):
+    d = {}
+    for k in ("N", "NT", "NF", "NQ", "NBANK", "NU"):
+        m = re.search(rf"#define {NAME}_{k} (\d+)", header_text)
+        if not m:
+            raise YkgenError(f"{NAME}.h: no {NAME}_{k}; not a ykgen header")
+        d[k] = int(m.group(1))
+    m = re.search(r"typedef (float|double) \w+_real_t;", header_text)
+    d["real"] = m.group(1)
+    return d
+
+
+def build(directory, name):
+    """Compile the regulator in ``directory`` into a cffi module; returns (ffi, lib, dims)."""
+    import cffi
+    directory = Path(directory)
+    hdr = directory / f"{name}.h"
+    if not hdr.exists():
+        raise YkgenError(f"no {name}.h in '{directory}'")
+    NAME = name.upper()
+    dm = _dims(hdr.read_text(), NAME)
+    R = dm["real"]
+    ffi = cffi.FFI()
+    ffi.cdef(f"""
+typedef {R} {name}_real_t;
+typedef struct {{
+    {R} xh[{dm['N']}]; {R} xv[{dm['NT']}]; {R} xc[{dm['NT']}]; {R} xf[{dm['NF']}];
+    {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
+    {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
+    {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
+}} {name}_t;
+void {name}_init({name}_t *s);
+{R} {name}_output(const {name}_t *s);
+void {name}_update({name}_t *s, {R} y);
+void {name}_set_adaptation({name}_t *s, int mode);
+void {name}_reset_adaptation({name}_t *s);
+uint32_t {name}_status(const {name}_t *s);
+""")
+    modname = f"_ykv_{name}_{os.getpid()}_{next(_counter)}"
+    tmp = Path(tempfile.mkdtemp(prefix="ykgen-verify-"))
+    ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{name}.c")],
+                   include_dirs=[str(directory)], extra_compile_args=CFLAGS,
+                   extra_link_args=["-Wl,-Bsymbolic"])
+    try:
+        so = ffi.compile(tmpdir=str(tmp), verbose=False)
+    except Exception as e:  # the compiler's message is in the exception
+        raise YkgenError(f"compiling '{directory / (name + '.c')}' failed: {e}") from None
+    spec = importlib.util.spec_from_file_location(modname, so)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.ffi, mod.lib, dm
+
+
+class CRegulator:
+    """The compiled regulator with the reference's state() interface."""
+
+    def __init__(self, ffi, lib, dm, name, precision, delay_len=0):
+        self.ffi, self.lib, self.dm, self.name = ffi, lib, dm, name
+        self.delay_len = delay_len
+        self.t = DTYPES[precision]
+        self.s = ffi.new(f"{name}_t *")
+        getattr(lib, f"{name}_init")(self.s)
+        self._update = getattr(lib, f"{name}_update")
+        self._output = getattr(lib, f"{name}_output")
+
+    def output(self):
+        return self.t(self._output(self.s))
+
+    def update(self, y):
+        self._update(self.s, float(y))
+
+    def set_adaptation(self, on):
+        getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
+
+    def reset_adaptation(self):
+        getattr(self.lib, f"{self.name}_reset_adaptation")(self.s)
+
+    def state(self, nq, nbank, nu):
+        s, t, un = self.s, self.t, self.ffi.unpack
+        a = lambda x, n: np.array(un(x, n), t)  # noqa: E731
+        dm = self.dm
+        bank_r, bank_v = a(s.bank_r, nbank), a(s.bank_v, nbank)
+        if self.delay_len:
+            # the logical order of the circular buffers (the reference shifts its buffer)
+            idx = lambda h: (h + np.arange(self.delay_len)) % self.delay_len  # noqa: E731
+            bank_r, bank_v = bank_r[idx(s.head_r)], bank_v[idx(s.head_v)]
+        return {
+            "u": np.array([s.u], t), "theta": a(s.theta, nq), "D": a(s.D, nq), "U": a(s.U, nu),
+            "xh": a(s.xh, dm["N"]), "xv": a(s.xv, dm["NT"]), "xc": a(s.xc, dm["NT"]),
+            "xf": a(s.xf, dm["NF"]), "bank_r": bank_r, "bank_v": bank_v,
+            "psi": a(s.psi, nq), "r": np.array([s.r], t), "yq": np.array([s.yq], t),
+            "p_r": np.array([s.p_r], t), "status": np.array([s.status], np.uint32),
+        }
+
+
+def _bits_equal(a, b):
+    if a.dtype == np.uint32:
+        return np.array_equal(a, b), None
+    ia = a.view(np.uint32 if a.dtype == np.float32 else np.uint64)
+    ib = b.view(ia.dtype)
+    same = (ia == ib) | (np.isnan(a) & np.isnan(b))
+    if same.all():
+        return True, None
+    return False, int(np.argmin(same))
+
+
+@dataclass
+class Mismatch:
+    run: str
+    sample: int
+    field: str
+    index: int
+    reference: str
+    c: str
+
+
+@dataclass
+class Report:
+    precision: str
+    runs: list = field(default_factory=list)      # [{"run", "samples", "values"}]
+    mismatch: Mismatch = None
+
+    @property
+    def ok(self):
+        return self.mismatch is None
+
+    @property
+    def values(self):
+        return sum(r["values"] for r in self.runs)
+
+
+def _hexbits(x):
+    x = np.asarray(x)
+    if x.dtype == np.uint32:
+        return f"0x{int(x):08x}"
+    w = 8 if x.dtype == np.float32 else 16
+    return f"0x{int(x.view(np.uint32 if x.dtype == np.float32 else np.uint64)):0{w}x} ({float(x):.9g})"
+
+
+class Lockstep:
+    """Compares the C regulator with the reference after init and after every update."""
+
+    def __init__(self, creg, ref, report, run_name):
+        self.c, self.ref, self.report, self.run = creg, ref, report, run_name
+        b = ref.bank_r
+        self.nq = ref.n_q
+        self.nbank = max(1, len(b.state()))
+        self.nu = max(1, self.nq * (self.nq - 1) // 2)
+        self.samples = 0
+        self.values = 0
+        self.check(-1)
+
+    def check(self, k):
+        if self.report.mismatch is not None:
+            return False
+        rs = self.ref.state()
+        cs = self.c.state(self.nq, self.nbank, self.nu)
+        for f in FIELDS:
+            a, b = rs[f], cs[f][: len(rs[f])] if len(rs[f]) else cs[f][:0]
+            ok, i = _bits_equal(a, b)
+            self.values += len(a)
+            if not ok:
+                self.report.mismatch = Mismatch(self.run, k, f, i, _hexbits(a[i]), _hexbits(b[i]))
+                return False
+        return True
+
+    def step(self, k, y, ref):
+        if self.report.mismatch is not None:
+            return
+        self.c.update(y)
+        self.samples += 1
+        self.check(k)
+
+    def finish(self):
+        self.report.runs.append({"run": self.run, "samples": self.samples, "values": self.values})
+
+
+def verify_dir(design, directory, precision, scenarios=("case1", "case2"), random_runs=3,
+               random_samples=2000, seed=0, progress=None):
+    """Build ``directory``'s code and run it in lockstep with the reference."""
+    from . import simulate as sim
+    from .design import coefficients
+    ffi, lib, dm = build(directory, design.name)
+    if dm["real"] != ("float" if precision == "float32" else "double"):
+        raise YkgenError(f"'{directory}' holds {dm['real']} code, not {precision}")
+    coeffs = coefficients(design)
+    b = coeffs["basis"]
+    delay_len = 0 if b["kind"] == "laguerre" else (b["n_q"] - 1) * b["spacing"]
+    rep = Report(precision)
+    for name in scenarios:
+        sc = sim.scenario(design, name)
+        creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
+        ref = Regulator(coeffs, precision)
+        ls = Lockstep(creg, ref, rep, f"scenario {name}")
+        sim.run(design, sc, precision, on_sample=ls.step, regulator=ref)
+        ls.finish()
+        if progress:
+            progress(rep)
+        if not rep.ok:
+            return rep
+    rng = np.random.default_rng(seed)
+    for i in range(random_runs):
+        ref = Regulator(coeffs, precision)
+        creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
+        ls = Lockstep(creg, ref, rep, f"random sequence {i}")
+        scale = 10.0 ** rng.uniform(-3, 0)
+        ys = scale * rng.standard_normal(random_samples)
+        for k, y in enumerate(ys):
+            if k == random_samples // 2:  # exercise the adaptation modes too
+                ref.adapt = False
+                creg.set_adaptation(False)
+            if k == 3 * random_samples // 4:
+                ref.adapt = True
+                creg.set_adaptation(True)
+                ref.reset_adaptation()
+                creg.reset_adaptation()
+            ref.update(DTYPES[precision](y))
+            ls.step(k, y, ref)
+            if not rep.ok:
+                break
+        ls.finish()
+        if not rep.ok:
+            break
+    return rep
+
+
+def diff_dir(fresh, directory):
+    """Files of ``directory`` that differ from the freshly rendered ``fresh`` ({name: text}):
+    a list of 'file:line: ...' strings."""
+    out = []
+    directory = Path(directory)
+    for fname, text in sorted(fresh.items()):
+        p = directory / fname
+        if not p.exists():
+            out.append(f"{p}: missing")
+            continue
+        have = p.read_text().splitlines()
+        want = text.splitlines()
+        for i, (a, b) in enumerate(itertools.zip_longest(have, want), start=1):
+            if a != b:
+                out.append(f"{p}:{i}: differs from what the generator writes "
+                           f"(has {a!r:.80}, expected {b!r:.80})")
+                break
+    return out
