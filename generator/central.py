@@ -105,7 +105,10 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
     gmax = float(np.max(np.abs(G.freqresp(f))))
     rho = control_weight * gmax ** 2
     Qx = np.outer(Ctil, Ctil)
-    K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]))
+    try:
+        K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]))
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise YkgenError(f"the LQR Riccati equation has no stabilizing solution ({e})") from None
     F = -np.asarray(K).ravel()
     # Output variances for unit-variance noise, to normalize the noise intensities.
     var_b = _output_variance(ref.A, ref.B, ref.C)
@@ -114,7 +117,15 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
     Gn[:n, 0] = G.B
     Gn[n:, 1] = ref.B
     Qn = np.diag([input_noise_snr / var_u, band_snr / var_b])
-    Lp, _, _ = control.dlqe(Atil, Gn, Ctil.reshape(1, -1), Qn, np.array([[1.0]]))
+    try:
+        # G Q G^T formed here and symmetrized: python-control checks the product it would
+        # form itself for exact symmetry, which rounding can break.
+        W = Gn @ Qn @ Gn.T
+        W = 0.5 * (W + W.T)
+        Lp, _, _ = control.dlqe(Atil, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]))
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
+                         "may be too close to the unit circle") from None
     Lp = np.asarray(Lp).ravel()
     weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax)
     return Central(Atil, Btil, Ctil, F, Lp, n, ref, f_b, weights)

@@ -102,6 +102,97 @@ def _format_metrics(d, m):
     return "\n".join(lines)
 
 
+def _design_overrides(args):
+    ov = _overrides(args)
+    if getattr(args, "prefix", None):
+        ov["name"] = args.prefix
+    return ov
+
+
+def cmd_generate(args):
+    from .design import load_design
+    from . import emit
+    d = load_design(args.design, _design_overrides(args))
+    files = emit.generate(d, args.output)
+    print(f"wrote {len(files)} files to {args.output}: {', '.join(files)}")
+    return 0
+
+
+def cmd_verify(args):
+    from .design import load_design
+    from . import emit
+    from . import verify as ver
+    from . import simulate as sim
+    _check_writable(args.json)
+    ov = _design_overrides(args)
+    precisions = None
+    if args.precision == "both":
+        ov.pop("precision", None)
+        precisions = ["float32", "float64"]
+    d = load_design(args.design, ov)
+    scen = args.scenario or sim.scenario_names(d)
+    for n in scen:
+        sim.scenario(d, n)  # unknown names fail before any work
+    doc = {"design": d.name, "plant": d.plant.name, "precisions": [], "files": [], "ok": True}
+    if args.against:
+        against = Path(args.against)
+        js = against / f"{d.name}.json"
+        if not js.exists():
+            raise YkgenError(f"'{against}' holds no {d.name}.json: not a directory generated for design '{d.name}'")
+        try:
+            have = json.loads(js.read_text())
+        except json.JSONDecodeError as e:
+            raise YkgenError(f"'{js}' is not valid JSON: {e}") from None
+        prec = have.get("precision")
+        if prec not in ("float32", "float64"):
+            raise YkgenError(f"'{js}' names no precision")
+        precisions = [prec]
+        _, fresh_hash = emit.serialize(d, prec)
+        doc["hash"] = {"directory": have.get("hash"), "design": fresh_hash}
+        if have.get("hash") != fresh_hash:
+            doc["ok"] = False
+            print(f"design hash mismatch: {js} has {have.get('hash')}, the design gives {fresh_hash}")
+        diffs = ver.diff_dir(emit.render(d, prec), against)
+        doc["files"] = diffs
+        for line in diffs:
+            doc["ok"] = False
+            print(line)
+        dirs = {prec: against}
+    else:
+        precisions = precisions or [d.precision]
+        dirs = {}
+    tmp_root = None
+    try:
+        for prec in precisions:
+            if prec not in dirs:
+                import tempfile
+                tmp_root = tmp_root or tempfile.mkdtemp(prefix="ykgen-gen-")
+                dirs[prec] = Path(tmp_root) / prec
+                emit.generate(d, dirs[prec], prec)
+            rep = ver.verify_dir(d, dirs[prec], prec, scen, args.random, args.random_samples)
+            entry = {"precision": prec, "ok": rep.ok, "runs": rep.runs, "values_compared": rep.values,
+                     "mismatch": None if rep.ok else rep.mismatch.__dict__}
+            doc["precisions"].append(entry)
+            doc["ok"] = doc["ok"] and rep.ok
+            samples = sum(r["samples"] for r in rep.runs)
+            print(f"{prec}: {len(rep.runs)} runs, {samples} samples, {rep.values} values compared as bits: "
+                  + ("all identical" if rep.ok else "MISMATCH"))
+            for r in rep.runs:
+                print(f"  {r['run']}: {r['samples']} samples, {r['values']} values")
+            if not rep.ok:
+                m = rep.mismatch
+                where = "after init" if m.sample < 0 else f"after update {m.sample}"
+                print(f"  first mismatch: {m.run}, {where}, state '{m.field}'[{m.index}]: "
+                      f"reference {m.reference}, C {m.c}")
+    finally:
+        if tmp_root:
+            import shutil
+            shutil.rmtree(tmp_root, ignore_errors=True)
+    if args.json:
+        _atomic_write(args.json, json.dumps(doc, indent=2) + "\n")
+    return 0 if doc["ok"] else 1
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="ykgen", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = p.add_subparsers(dest="command", required=True)
@@ -118,6 +209,22 @@ def build_parser():
         if name == "simulate":
             s.add_argument("--scenario", action="append", help="scenario name (repeatable; default: all)")
             s.add_argument("--json", help="also write the metrics as JSON to this file")
+    g = sub.add_parser("generate", help="emit the C99 regulator")
+    g.add_argument("design", nargs="?", default="strut")
+    g.add_argument("-o", "--output", required=True, help="output directory (replaced atomically)")
+    g.add_argument("--prefix", help="the C prefix (default: the design's name)")
+    g.add_argument("--precision", choices=("float32", "float64"))
+    g.set_defaults(func=cmd_generate)
+    v = sub.add_parser("verify", help="compile the emitted C and compare it with the reference, bit for bit")
+    v.add_argument("design", nargs="?", default="strut")
+    v.add_argument("--against", help="check this generated directory instead of a fresh one")
+    v.add_argument("--prefix")
+    v.add_argument("--precision", choices=("float32", "float64", "both"))
+    v.add_argument("--scenario", action="append", help="scenario name (repeatable; default: all)")
+    v.add_argument("--random", type=int, default=3, help="random input sequences (default 3)")
+    v.add_argument("--random-samples", type=int, default=2000)
+    v.add_argument("--json", help="also write the report as JSON to this file")
+    v.set_defaults(func=cmd_verify)
     return p
 
 

@@ -93,7 +93,7 @@ def serialize(design, precision=None):
     return doc, hashlib.sha256(canon.encode()).hexdigest()
 
 
-def check_precision(design, coeffs):
+def check_precision(design, coeffs, prec):
     """Refuse a precision whose rounding moves a pole of the regulator onto or outside the unit
     circle (observer loop with the design plant, the T12 filters, F(z), the Laguerre pole)."""
     G = design.G
@@ -109,10 +109,11 @@ def check_precision(design, coeffs):
     for what, A in checks.items():
         rho = np.max(np.abs(np.linalg.eigvals(A))) if A.size else 0.0
         if not rho < 1.0:
-            raise YkgenError(f"precision {design.precision}: rounding the coefficients moves a pole of "
-                             f"{what} to |z| = {rho:.9f}; use float64 or the modal realization")
+            hint = "use float64" + ("" if design.realization == "modal" else " or the modal realization")
+            raise YkgenError(f"precision {prec}: rounding the coefficients moves a pole of "
+                             f"{what} to |z| = {rho:.9f}; {hint}")
     if coeffs["basis"]["kind"] == "laguerre" and not abs(coeffs["basis"]["pole"]) < 1.0:
-        raise YkgenError(f"precision {design.precision}: the Laguerre pole rounds onto the unit circle")
+        raise YkgenError(f"precision {prec}: the Laguerre pole rounds onto the unit circle")
 
 
 def _arr(name, values, precision):
@@ -142,7 +143,7 @@ def render(design, precision=None):
     precision = precision or design.precision
     doc, h = serialize(design, precision)
     c = doc["coefficients"]
-    check_precision(design, c)
+    check_precision(design, c, precision)
     name, NAME = design.name, design.name.upper()
     real = "float" if precision == "float32" else "double"
     arrays = []

@@ -266,7 +266,10 @@ def diff_dir(fresh, directory):
         want = text.splitlines()
         for i, (a, b) in enumerate(itertools.zip_longest(have, want), start=1):
             if a != b:
-                out.append(f"{p}:{i}: differs from what the generator writes "
-                           f"(has {a!r:.80}, expected {b!r:.80})")
+                a, b = a or "", b or ""
+                col = next((j for j, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+                lo = max(0, col - 30)
+                out.append(f"{p}:{i}:{col + 1}: differs from what the generator writes: has "
+                           f"'...{a[lo:col + 30]}...', expected '...{b[lo:col + 30]}...'")
                 break
     return out
