@@ -94,8 +94,21 @@ def _plant(cfg, base, file):
     return pl
 
 
-def build(cfg, base=".", file=None):
-    pl = _plant(cfg, base, file)
+def from_model(secondary, primary=None, overrides=None, name="user"):
+    """A Design for a model given in Python: python-control StateSpace / TransferFunction
+    objects (discrete) or ykgen StateSpace objects; ``overrides`` as for load_design."""
+    sec = secondary if isinstance(secondary, plantmod.StateSpace) else models.from_control(secondary, "secondary path")
+    pri = None
+    if primary is not None:
+        pri = primary if isinstance(primary, plantmod.StateSpace) else models.from_control(primary, "primary path")
+        models.check_same_rate(sec, pri, "the secondary path", "the primary path")
+    raw = cfgmod.apply_overrides({"plant": {"example": "strut"}}, overrides)  # placeholder source
+    cfg = cfgmod.validate(raw, "design from a model")
+    return build(cfg, plant=plantmod.Plant(name, sec, pri))
+
+
+def build(cfg, base=".", file=None, plant=None):
+    pl = plant if plant is not None else _plant(cfg, base, file)
     c, y, a = cfg["central"], cfg["youla"], cfg["adaptation"]
     fref = None if c["reference_frequency_hz"] == cfgmod.AUTO else c["reference_frequency_hz"]
     if fref is not None and fref >= 0.5 * pl.fs:

@@ -292,3 +292,20 @@ def perturbed(ss, freq_scale=1.0, damping_scale=1.0):
                 A2[k, k] = lr
             k += 1
     return StateSpace(A2, Bm, Cm, ss.dt)
+
+
+def random_stable(n, seed, dt=1 / 2000):
+    """A random stable, strictly proper plant of order n with lightly damped modes, in
+    non-modal coordinates (for property-based tests and scaling benchmarks)."""
+    rng = np.random.default_rng(seed)
+    A = np.zeros((n, n))
+    k = 0
+    while k + 1 < n:
+        r, w = rng.uniform(0.6, 0.995), rng.uniform(0.05, 2.5)
+        A[k:k + 2, k:k + 2] = r * np.array([[np.cos(w), np.sin(w)], [-np.sin(w), np.cos(w)]])
+        k += 2
+    if k < n:
+        A[k, k] = rng.uniform(-0.9, 0.9)
+    T = rng.standard_normal((n, n)) + 3 * np.eye(n)
+    A = T @ A @ np.linalg.inv(T)
+    return StateSpace(A, rng.standard_normal(n), rng.standard_normal(n) / n, dt)

@@ -22,8 +22,6 @@ from .reference import DTYPES, Regulator
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
 _counter = itertools.count()
 
-FIELDS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "r", "yq",
-          "p_r", "status")
 
 
 def _dims(header_text, NAME):
@@ -80,7 +78,7 @@ uint32_t {name}_status(const {name}_t *s);
 
 
 class CRegulator:
-    """The compiled regulator with the reference's state() interface."""
+    """The compiled regulator: output, update, adaptation modes."""
 
     def __init__(self, ffi, lib, dm, name, precision, delay_len=0):
         self.ffi, self.lib, self.dm, self.name = ffi, lib, dm, name
@@ -102,35 +100,6 @@ class CRegulator:
 
     def reset_adaptation(self):
         getattr(self.lib, f"{self.name}_reset_adaptation")(self.s)
-
-    def state(self, nq, nbank, nu):
-        s, t, un = self.s, self.t, self.ffi.unpack
-        a = lambda x, n: np.array(un(x, n), t)  # noqa: E731
-        dm = self.dm
-        bank_r, bank_v = a(s.bank_r, nbank), a(s.bank_v, nbank)
-        if self.delay_len:
-            # the logical order of the circular buffers (the reference shifts its buffer)
-            idx = lambda h: (h + np.arange(self.delay_len)) % self.delay_len  # noqa: E731
-            bank_r, bank_v = bank_r[idx(s.head_r)], bank_v[idx(s.head_v)]
-        return {
-            "u": np.array([s.u], t), "theta": a(s.theta, nq), "D": a(s.D, nq), "U": a(s.U, nu),
-            "xh": a(s.xh, dm["N"]), "xv": a(s.xv, dm["NT"]), "xc": a(s.xc, dm["NT"]),
-            "xf": a(s.xf, dm["NF"]), "bank_r": bank_r, "bank_v": bank_v,
-            "psi": a(s.psi, nq), "r": np.array([s.r], t), "yq": np.array([s.yq], t),
-            "p_r": np.array([s.p_r], t), "status": np.array([s.status], np.uint32),
-        }
-
-
-def _bits_equal(a, b):
-    if a.dtype == np.uint32:
-        return np.array_equal(a, b), None
-    ia = a.view(np.uint32 if a.dtype == np.float32 else np.uint64)
-    ib = b.view(ia.dtype)
-    same = (ia == ib) | (np.isnan(a) & np.isnan(b))
-    if same.all():
-        return True, None
-    return False, int(np.argmin(same))
-
 
 @dataclass
 class Mismatch:
@@ -165,31 +134,74 @@ def _hexbits(x):
     return f"0x{int(x.view(np.uint32 if x.dtype == np.float32 else np.uint64)):0{w}x} ({float(x):.9g})"
 
 
+# The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
+# padding), with the reference's state() key each corresponds to.
+LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u")
+
+
 class Lockstep:
-    """Compares the C regulator with the reference after init and after every update."""
+    """Compares the C regulator with the reference after init and after every update: all
+    real-typed state as one vector of bits, and the status word."""
 
     def __init__(self, creg, ref, report, run_name):
         self.c, self.ref, self.report, self.run = creg, ref, report, run_name
-        b = ref.bank_r
-        self.nq = ref.n_q
-        self.nbank = max(1, len(b.state()))
-        self.nu = max(1, self.nq * (self.nq - 1) // 2)
+        dm = creg.dm
+        sizes = {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
+                 "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
+                 "r": 1, "p_r": 1, "yq": 1, "u": 1}
+        self.sizes = sizes
+        self.offsets = np.cumsum([0] + [sizes[k] for k in LAYOUT])
+        self.m = int(self.offsets[-1])
+        self.t = creg.t
+        self.itype = np.uint32 if self.t == np.float32 else np.uint64
+        self.nbytes = self.m * np.dtype(self.t).itemsize
+        dl = creg.delay_len
+        if dl:
+            # map the C buffers' logical order (circular) onto the reference's shift order
+            self.rot = [(self.offsets[LAYOUT.index(k)], dl) for k in ("bank_r", "bank_v")]
+        else:
+            self.rot = []
         self.samples = 0
         self.values = 0
         self.check(-1)
 
+    def _ref_vector(self):
+        rs = self.ref.state()
+        parts = []
+        for k in LAYOUT:
+            a = rs[k]
+            n = self.sizes[k]
+            if len(a) < n:  # C pads empty arrays to one element
+                a = np.concatenate([a, np.zeros(n - len(a), self.t)])
+            parts.append(a)
+        return np.concatenate(parts), rs["status"]
+
+    def _c_vector(self):
+        s = self.c.s
+        vec = np.frombuffer(self.c.ffi.buffer(s, self.nbytes), self.t).copy()
+        for (off, dl), head in zip(self.rot, (s.head_r, s.head_v)):
+            vec[off:off + dl] = vec[off + (head + np.arange(dl)) % dl]
+        return vec, np.array([s.status], np.uint32)
+
     def check(self, k):
         if self.report.mismatch is not None:
             return False
-        rs = self.ref.state()
-        cs = self.c.state(self.nq, self.nbank, self.nu)
-        for f in FIELDS:
-            a, b = rs[f], cs[f][: len(rs[f])] if len(rs[f]) else cs[f][:0]
-            ok, i = _bits_equal(a, b)
-            self.values += len(a)
-            if not ok:
-                self.report.mismatch = Mismatch(self.run, k, f, i, _hexbits(a[i]), _hexbits(b[i]))
+        rv, rstat = self._ref_vector()
+        cv, cstat = self._c_vector()
+        ia, ib = rv.view(self.itype), cv.view(self.itype)
+        self.values += self.m + 1
+        if not np.array_equal(ia, ib):
+            same = (ia == ib) | (np.isnan(rv) & np.isnan(cv))
+            if not same.all():
+                i = int(np.argmin(same))
+                j = int(np.searchsorted(self.offsets, i, side="right") - 1)
+                f = LAYOUT[j]
+                self.report.mismatch = Mismatch(self.run, k, f, i - int(self.offsets[j]),
+                                                _hexbits(rv[i]), _hexbits(cv[i]))
                 return False
+        if rstat[0] != cstat[0]:
+            self.report.mismatch = Mismatch(self.run, k, "status", 0, _hexbits(rstat[0]), _hexbits(cstat[0]))
+            return False
         return True
 
     def step(self, k, y, ref):

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from ykgen import design as D, emit, verify as V
 from ykgen.errors import YkgenError
-from ykgen.plant import Plant, StateSpace
+from ykgen.plant import random_stable
 from ykgen.reference import Regulator
 
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion", "-Wdouble-promotion",
@@ -53,37 +53,14 @@ def random_design(draw):
     return n, seed, basis, realization, precision
 
 
-def _random_plant(n, seed):
-    """A random stable, lightly damped, strictly proper plant at 2 kHz."""
-    rng = np.random.default_rng(seed)
-    A = np.zeros((n, n))
-    k = 0
-    while k + 1 < n:
-        r, w = rng.uniform(0.6, 0.995), rng.uniform(0.05, 2.5)
-        A[k:k + 2, k:k + 2] = r * np.array([[np.cos(w), np.sin(w)], [-np.sin(w), np.cos(w)]])
-        k += 2
-    if k < n:
-        A[k, k] = rng.uniform(-0.9, 0.9)
-    Tm = rng.standard_normal((n, n)) + 3 * np.eye(n)
-    A = Tm @ A @ np.linalg.inv(Tm)
-    return StateSpace(A, rng.standard_normal(n), rng.standard_normal(n) / n, 1 / 2000)
-
-
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(random_design())
 def test_bit_exact_random_plants(tmp_path_factory, case):
     n, seed, basis, realization, precision = case
-    G = _random_plant(n, seed)
-    cfg = D.cfgmod.validate({"name": "rnd", "precision": precision, "plant": {"example": "strut"},
-                             "youla": {"basis": basis, "n_q": 6, "spacing": 3, "tones_hz": [100.0, 300.0]},
-                             "realization": {"kind": realization}})
-    pl = Plant("random", G, None)
-    D._plant_orig = getattr(D, "_plant_orig", D._plant)
-    try:
-        D._plant = lambda cfg, base, file: pl  # noqa: E731
-        d = D.build(cfg)
-    finally:
-        D._plant = D._plant_orig
+    G = random_stable(n, seed)
+    d = D.from_model(G, overrides={"name": "rnd", "precision": precision, "youla.basis": basis, "youla.n_q": 6,
+                                   "youla.spacing": 3, "youla.tones_hz": [100.0, 300.0],
+                                   "realization.kind": realization})
     out = tmp_path_factory.mktemp("rnd") / "g"
     try:
         emit.generate(d, out)

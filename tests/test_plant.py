@@ -125,3 +125,13 @@ def test_perturbed_plant_shifts_the_modes():
     f1 = np.linspace(33, 60, 2701)[np.argmax(np.abs(q.freqresp(np.linspace(33, 60, 2701))))]
     assert abs(f1 / f0 - 1.1) < 0.01
     assert plant.perturbed(p.secondary, 1.0) is p.secondary
+
+
+def test_design_from_python_control_objects():
+    import control
+    from ykgen import design as D
+    G = control.tf([0.0, 0.5, 0.2], [1.0, -1.6, 0.8], 1e-3)
+    d = D.from_model(G, overrides={"youla.tones_hz": [40.0], "youla.n_q": 4})
+    f = np.array([10.0, 40.0])
+    np.testing.assert_allclose(d.G.freqresp(f), np.ravel(G(np.exp(2j * np.pi * f * 1e-3))), rtol=1e-9)
+    assert d.basis.n_q == 4 and d.plant.fs == 1000.0
