@@ -224,8 +224,12 @@ def generate(design, outdir, precision=None):
     files = render(design, precision)
     out = Path(outdir)
     parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise YkgenError(f"cannot write '{out}': the directory '{parent}' does not exist")
+    if out.exists() and not out.is_dir():
+        raise YkgenError(f"cannot write '{out}': it exists and is not a directory")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)  # like mkdir -p: -o build/gen/strut just works
+    except OSError as e:
+        raise YkgenError(f"cannot write '{out}': cannot create '{parent}' ({e.strerror})") from None
     if out.exists() and not out.is_dir():
         raise YkgenError(f"cannot write '{out}': it exists and is not a directory")
     try:

@@ -197,6 +197,12 @@ def test_split_run_equals_one_run(tmp_path):
     assert bytes(ffi.buffer(a)) == bytes(ffi.buffer(c))
 
 
+def test_missing_parent_directories_are_created(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", "strut", "-o", str(tmp_path / "a" / "b")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0 and (tmp_path / "a" / "b" / "strut.h").exists()
+
+
 def test_output_is_deterministic(tmp_path):
     _, a = gen(tmp_path / "one", name="g")
     _, b = gen(tmp_path / "two", name="g")
@@ -279,11 +285,11 @@ def test_generate_bad_input(tmp_path, args, msg):
 
 
 def test_generate_unwritable_and_no_partial_output(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", "strut", "-o", str(tmp_path / "no" / "dir")],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "does not exist" in p.stderr
     f = tmp_path / "file"
     f.write_text("x")
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", "strut", "-o", str(f / "sub" / "dir")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "cannot create" in p.stderr, p.stderr
     p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", "strut", "-o", str(f)],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "not a directory" in p.stderr and f.read_text() == "x"
