@@ -43,20 +43,12 @@ def test_bit_exact_full_scenarios(tmp_path, spec, precision):
     assert n["scenario case1"] == int(10 * d.plant.fs) and n["scenario case2"] == int(15 * d.plant.fs)
 
 
-@st.composite
-def random_design(draw):
-    n = draw(st.integers(2, 60))
-    seed = draw(st.integers(0, 2 ** 31))
-    basis = draw(st.sampled_from(["delay", "spaced_delay", "laguerre"]))
-    realization = draw(st.sampled_from(["modal", "dense"]))
-    precision = draw(st.sampled_from(["float32", "float64"]))
-    return n, seed, basis, realization, precision
-
-
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(random_design())
-def test_bit_exact_random_plants(tmp_path_factory, case):
-    n, seed, basis, realization, precision = case
+@pytest.mark.parametrize("basis", ["delay", "spaced_delay", "laguerre"])
+@pytest.mark.parametrize("realization", ["modal", "dense"])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(2, 60), seed=st.integers(0, 2 ** 31), precision=st.sampled_from(["float32", "float64"]))
+def test_bit_exact_random_plants(tmp_path_factory, basis, realization, n, seed, precision):
+    """Random stable plants of order 2 to 60, random inputs, every basis and realization."""
     G = random_stable(n, seed)
     d = D.from_model(G, overrides={"name": "rnd", "precision": precision, "youla.basis": basis, "youla.n_q": 6,
                                    "youla.spacing": 3, "youla.tones_hz": [100.0, 300.0],
@@ -68,7 +60,7 @@ def test_bit_exact_random_plants(tmp_path_factory, case):
         assert "moves a pole" in str(e)  # a precision this random plant cannot stand: refused
         return
     rep = V.verify_dir(d, out, precision, scenarios=(), random_runs=2, random_samples=400, seed=seed)
-    assert rep.ok, (case, rep.mismatch)
+    assert rep.ok, (n, seed, precision, rep.mismatch)
 
 
 def test_one_ulp_change_is_caught_and_located(tmp_path):
