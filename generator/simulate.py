@@ -101,9 +101,26 @@ def disturbance(design, sc):
             src[i * n_seg:(i + 1) * n_seg] += amp * np.sin(2 * np.pi * f * (k + i * n_seg) / fs + ph)
     if pl.primary is None:
         return src
-    P = perturbed(pl.primary, sc.plant_frequency_scale)
-    _, y, _ = scipy.signal.dlsim((P.A, P.B.reshape(-1, 1), P.C.reshape(1, -1), np.zeros((1, 1)), P.dt), src)
-    return y.ravel()
+    return filter_ss(perturbed(pl.primary, sc.plant_frequency_scale), src)
+
+
+def filter_ss(ss, u):
+    """The response of a strictly proper model to the input sequence u (zero initial state),
+    as a parallel sum of its modes, each a second- or first-order lfilter (fast and well
+    conditioned, unlike one high-order transfer function)."""
+    from .realization import modal_form
+    m = modal_form(ss.A, [ss.B])
+    b, c = m.to_modal(ss.B), m.from_modal(ss.C)
+    blocks = [slice(2 * i, 2 * i + 2) for i in range(m.n_pairs)]
+    k = 2 * m.n_pairs
+    blocks += [slice(k + i, k + i + 1) for i in range(m.n_real)]
+    if m.n_dense:
+        blocks.append(slice(k + m.n_real, m.n))
+    y = np.zeros(len(u))
+    for sl in blocks:
+        num, den = scipy.signal.ss2tf(m.A[sl, sl], b[sl].reshape(-1, 1), c[sl].reshape(1, -1), [[0.0]])
+        y += scipy.signal.lfilter(np.ravel(num), np.ravel(den), u)
+    return y
 
 
 @dataclass

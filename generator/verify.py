@@ -39,7 +39,7 @@ def _dims(header_text, NAME):
 def build(directory, name):
     """Compile the regulator in ``directory`` into a cffi module; returns (ffi, lib, dims)."""
     import cffi
-    directory = Path(directory)
+    directory = Path(directory).resolve()  # cffi compiles from its own temporary directory
     hdr = directory / f"{name}.h"
     if not hdr.exists():
         raise YkgenError(f"no {name}.h in '{directory}'")

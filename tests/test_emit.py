@@ -91,6 +91,15 @@ def test_against_an_unchanged_directory_passes_and_reports_json(tmp_path):
     assert doc["precisions"][0]["values_compared"] > 2_000_000
 
 
+def test_relative_paths(tmp_path):
+    """The README's commands use relative paths: -o out/strut, --against out/strut."""
+    run = lambda *a: subprocess.run([sys.executable, "-m", "ykgen.cli", *a], capture_output=True, text=True,  # noqa: E731
+                                    cwd=tmp_path)
+    assert run("generate", "strut", "-o", "out/strut").returncode == 0
+    p = run("verify", "strut", "--against", "out/strut", "--scenario", "case1", "--random", "0")
+    assert p.returncode == 0, p.stdout + p.stderr
+
+
 def test_stale_copy_is_reported(tmp_path):
     d, out = gen(tmp_path)
     d2 = D.load_design("strut", {"name": "g", "adaptation.forgetting": 0.98})

@@ -61,3 +61,16 @@ def test_true_plant_may_differ(strut):
     sc.segment_s = 3.0
     m = S.run(d, sc).metrics
     assert all(s["attenuation_db"] < -15 for s in m["segments"])
+
+
+def test_filter_ss_equals_state_space_simulation():
+    from ykgen import plant
+    for p in (plant.strut(), plant.gipsa()):
+        u = np.random.default_rng(0).standard_normal(3000)
+        P = p.primary
+        x = np.zeros(P.n)
+        y = np.empty(len(u))
+        for k in range(len(u)):
+            y[k] = P.C @ x
+            x = P.A @ x + P.B * u[k]
+        np.testing.assert_allclose(S.filter_ss(P, u), y, rtol=1e-7, atol=1e-9 * np.max(np.abs(y)))
