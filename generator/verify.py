@@ -95,6 +95,11 @@ class CRegulator:
     def update(self, y):
         self._update(self.s, float(y))
 
+    def raw_state(self, nbytes):
+        """(the real-typed fields as one array, (head_r, head_v), status)."""
+        s = self.s
+        return np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v), s.status
+
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
 
@@ -177,11 +182,11 @@ class Lockstep:
         return np.concatenate(parts), rs["status"]
 
     def _c_vector(self):
-        s = self.c.s
-        vec = np.frombuffer(self.c.ffi.buffer(s, self.nbytes), self.t).copy()
-        for (off, dl), head in zip(self.rot, (s.head_r, s.head_v)):
+        vec, heads, status = self.c.raw_state(self.nbytes)
+        vec = vec.copy()
+        for (off, dl), head in zip(self.rot, heads):
             vec[off:off + dl] = vec[off + (head + np.arange(dl)) % dl]
-        return vec, np.array([s.status], np.uint32)
+        return vec, np.array([status], np.uint32)
 
     def check(self, k):
         if self.report.mismatch is not None:
