@@ -193,6 +193,48 @@ def cmd_verify(args):
     return 0 if doc["ok"] else 1
 
 
+def cmd_size(args):
+    from .design import load_design
+    from . import sizing
+    from .targets import PROFILES
+    if args.list_targets:
+        w = max(map(len, PROFILES))
+        for k, p in PROFILES.items():
+            print(f"{k:<{w}}  {p.description}; cycle model: {p.cycle_source}")
+        return 0
+    _check_writable(args.json)
+    targets = args.target or ["cortex-m4f"]
+    from .targets import profile
+    for t in targets:
+        profile(t)  # unknown names fail before any work
+    if args.clock_hz <= 0:
+        raise YkgenError(f"--clock-hz must be positive, got {args.clock_hz:g}")
+    d = load_design(args.design, _design_overrides(args))
+    rows = []
+    for t in targets:
+        rows.append(sizing.size_target(d, t, args.clock_hz, args.scenario, args.seconds, args.toolchain,
+                                       args.fraction))
+    print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {args.clock_hz / 1e6:g} MHz, "
+          f"{rows[0]['samples']} samples of scenario {args.scenario}; cycles are estimates from each core's "
+          "documented instruction timings")
+    print(sizing.markdown(rows))
+    over = []
+    for r in rows:
+        if args.budget_cycles is not None and r["cycles_estimate"]["max"] > args.budget_cycles:
+            over.append(f"{r['target']}: {r['cycles_estimate']['max']} cycles > budget {args.budget_cycles}")
+        if args.budget_flash is not None and r["flash_bytes"] > args.budget_flash:
+            over.append(f"{r['target']}: flash {r['flash_bytes']} B > budget {args.budget_flash}")
+        if args.budget_ram is not None and r["ram_bytes"] > args.budget_ram:
+            over.append(f"{r['target']}: RAM {r['ram_bytes']} B > budget {args.budget_ram}")
+        if not r["bit_exact"]:
+            over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
+    for line in over:
+        print("over budget: " + line if "budget" in line else line)
+    if args.json:
+        _atomic_write(args.json, json.dumps({"design": d.name, "targets": rows, "ok": not over}, indent=2) + "\n")
+    return 1 if over else 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="ykgen", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = p.add_subparsers(dest="command", required=True)
@@ -225,6 +267,21 @@ def build_parser():
     v.add_argument("--random-samples", type=int, default=2000)
     v.add_argument("--json", help="also write the report as JSON to this file")
     v.set_defaults(func=cmd_verify)
+    z = sub.add_parser("size", help="cross-compile, emulate and size the regulator on target cores")
+    z.add_argument("design", nargs="?", default="strut")
+    z.add_argument("--target", action="append", help="target profile (repeatable; see --list-targets)")
+    z.add_argument("--list-targets", action="store_true")
+    z.add_argument("--clock-hz", type=float, default=168e6)
+    z.add_argument("--scenario", default="case1")
+    z.add_argument("--seconds", type=float, default=0.5, help="seconds of the scenario to emulate (default 0.5)")
+    z.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
+    z.add_argument("--fraction", type=float, default=0.5, help="period fraction for the largest order that fits")
+    z.add_argument("--prefix")
+    z.add_argument("--budget-cycles", type=float)
+    z.add_argument("--budget-flash", type=float)
+    z.add_argument("--budget-ram", type=float)
+    z.add_argument("--json")
+    z.set_defaults(func=cmd_size)
     return p
 
 

@@ -145,6 +145,26 @@ class Emulator:
             self.cycles += self.p.cycles["taken"]
         self.prev_end = addr + size
 
+    def static_fp_count(self, elf_path):
+        """Floating-point instructions anywhere in .text, by disassembly (a soft-float image
+        must have none)."""
+        with open(elf_path, "rb") as fh:
+            sec = ELFFile(fh).get_section_by_name(".text")
+            code, base = sec.data(), sec["sh_addr"]
+        self.cs.skipdata = True
+        n = sum(self._is_fp(i) for i in self.cs.disasm(code, base))
+        self.cs.skipdata = False
+        return n
+
+    def mnemonics(self, elf_path):
+        with open(elf_path, "rb") as fh:
+            sec = ELFFile(fh).get_section_by_name(".text")
+            code, base = sec.data(), sec["sh_addr"]
+        self.cs.skipdata = True
+        out = {i.mnemonic for i in self.cs.disasm(code, base)}
+        self.cs.skipdata = False
+        return out
+
     # -- calls and memory ------------------------------------------------------------------
     def addr(self, name):
         if name not in self.sym_values:
@@ -177,6 +197,8 @@ class Emulator:
             except Exception:
                 what = "(undecodable)"
             raise YkgenError(f"emulator fault on {self.p.name} in {name}: {e} at 0x{pc:08x}: {what}") from None
+        # the return to the caller is a taken branch; emulation stops before a block there
+        self.cycles += self.p.cycles["taken"]
         return self.count, self.cycles
 
     def write_real(self, name, value, precision):

@@ -77,6 +77,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         stat = emu.static_stack()
         stack_static = max([v for k, v in stat.items() if str(k).startswith(pre)] or [0])
         stack_dyn = emu.stack_used()
+        fp_static = emu.static_fp_count(elf)
+        mnemonics = sorted(emu.mnemonics(elf))
     upd = np.array(treg.update_counts)
     out = np.array(treg.output_counts)
     tot = upd + out
@@ -107,7 +109,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         "period_fraction": float(cyc.max() / budget),
         "flops": int(flops), "instructions_per_flop": float(tot.max() / flops),
         "largest_order_n": int(fits), "largest_order_fraction": fraction,
-        "fp_instructions": int(emu.fp_instructions),
+        "fp_instructions_executed": int(emu.fp_instructions), "fp_instructions_in_text": int(fp_static),
+        "mnemonics": mnemonics,
         "bit_exact": rep.ok, "values_compared": rep.values,
         "mismatch": None if rep.ok else rep.mismatch.__dict__,
         "attenuation_db": run.metrics["segments"][0]["attenuation_db"],

@@ -1,0 +1,92 @@
+"""Sizing on emulated targets: bit-exactness, FPU use, counts checked against an independent
+hand count, budgets, bad input."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ykgen import design as D, sizing, targets
+from ykgen.emulate import Emulator
+from ykgen.errors import YkgenError
+
+ALL = list(targets.PROFILES)
+
+
+@pytest.mark.parametrize("target", ALL)
+@pytest.mark.parametrize("spec", ["strut", "gipsa"])
+def test_bit_exact_on_every_target(spec, target):
+    d = D.load_design(spec)
+    r = sizing.size_target(d, target, 168e6, seconds=0.05)
+    assert r["bit_exact"], r["mismatch"]
+    assert r["values_compared"] > 1000
+    if not targets.PROFILES[target].has_fpu:
+        # soft float: no FP instruction in the image nor executed (and the E31 / M0 models
+        # have no FPU: one would fault)
+        assert r["fp_instructions_in_text"] == 0 and r["fp_instructions_executed"] == 0
+        assert r["library_bytes"] > 0   # the soft-float helpers
+    else:
+        assert r["fp_instructions_executed"] > 0
+
+
+def test_m4f_uses_the_single_precision_fpu():
+    r = sizing.size_target(D.load_design("strut"), "cortex-m4f", 168e6, seconds=0.02)
+    assert "vmul.f32" in r["mnemonics"] and "vadd.f32" in r["mnemonics"]
+    assert not any(m.endswith(".f64") for m in r["mnemonics"])
+    assert r["flash_bytes"] > 1000 and r["ram_bytes"] == r["state_bytes"]
+
+
+def test_counts_against_a_hand_count(tmp_path):
+    """A naked function of exactly five 16-bit Thumb instructions: the emulator must count 5,
+    and the ELF must hold 10 bytes for it; neither number comes from the code under test."""
+    src = tmp_path / "k.c"
+    src.write_text("""
+__attribute__((naked)) void ykh_init(void) {
+    __asm__ volatile("movs r0, #1\\n adds r0, r0, #2\\n adds r0, r0, #3\\n adds r0, r0, #4\\n bx lr\\n");
+}
+void ykh_update(void) {}
+void ykh_output(void) {}
+""")
+    p = targets.profile("cortex-m4f")
+    elf = tmp_path / "k.elf"
+    cmd = targets.compiler_command(p, "zig")
+    subprocess.run([*cmd, "-O2", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables", str(src), "-o", str(elf),
+                    "-Wl,-e,ykh_init"], check=True)
+    emu = Emulator(elf, p)
+    n, cycles = emu.call("ykh_init")
+    assert n == 5
+    assert emu.sym_values["ykh_init"][1] == 10
+    assert cycles == 4 * 1 + 1 + 2  # four ALU ops, one branch, taken (back to the caller)
+
+
+def _size_cli(*args):
+    return subprocess.run([sys.executable, "-m", "ykgen.cli", "size", "strut", "--target", "cortex-m4f",
+                           "--seconds", "0.02", *args], capture_output=True, text=True)
+
+
+def test_budgets_fail_when_over_and_pass_when_under(tmp_path):
+    p = _size_cli("--budget-flash", "100")
+    assert p.returncode == 1 and "over budget" in p.stdout
+    p = _size_cli("--budget-flash", "1e6", "--budget-ram", "1e6", "--budget-cycles", "1e9", "--json", str(tmp_path / "s.json"))
+    assert p.returncode == 0, p.stdout + p.stderr
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert doc["ok"] and doc["targets"][0]["bit_exact"]
+    p = _size_cli("--budget-cycles", "10")
+    assert p.returncode == 1
+    p = _size_cli("--budget-ram", "10")
+    assert p.returncode == 1
+
+
+def test_size_bad_input():
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "size", "strut", "--target", "z80"], capture_output=True, text=True)
+    assert p.returncode == 2 and "unknown target 'z80'" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "size", "--list-targets"], capture_output=True, text=True)
+    assert p.returncode == 0 and all(t in p.stdout for t in ALL)
+
+
+def test_missing_gnu_toolchain_names_the_package(monkeypatch):
+    monkeypatch.setattr(targets.shutil, "which", lambda name: None)
+    with pytest.raises(YkgenError, match="apt-get install gcc-arm-none-eabi"):
+        targets.compiler_command(targets.profile("cortex-m4f"), "gnu")
+    with pytest.raises(YkgenError, match="gcc-riscv64-unknown-elf"):
+        targets.compiler_command(targets.profile("rv32imf"), "gnu")
