@@ -2,7 +2,8 @@
  * ykrt.h: the hand-written runtime of ykgen regulators (C99, no heap, no recursion, no libm).
  *
  * Every function is static: a generated NAME.c defines YKRT_REAL (float or double) and
- * YKRT_LAGUERRE or YKRT_DELAY (the basis bank it uses), and includes this file once, so two regulators of different precision or prefix link into one
+ * YKRT_LAGUERRE or YKRT_DELAY (the basis bank it uses) and YKRT_DENSE for the dense
+ * realization, and includes this file once, so two regulators of different precision or prefix link into one
  * program without clashes, and the compiler sees each call with its constant dimensions.
  *
  * The order of every floating-point operation is part of the contract with the Python
@@ -45,44 +46,71 @@ static void ykrt_dense(int n, const ykrt_real *A, const ykrt_real *x, ykrt_real 
 }
 
 /*
- * out = A x in the real modal form: np pairs [[s, w], [-w, s]], then nr real poles, then one
- * dense nd x nd block. Pair rows: s*x_e + w*x_o and s*x_o - w*x_e.
+ * The real modal form: np pairs [[s, w], [-w, s]] (pair rows: s*x_e + w*x_o and
+ * s*x_o - w*x_e), then nr real poles, then one dense nd x nd block.
  */
-static void ykrt_modal(int np, int nr, int nd, const ykrt_real *re, const ykrt_real *im,
-                       const ykrt_real *real, const ykrt_real *dense, const ykrt_real *x,
-                       ykrt_real *out)
+/*
+ * In place: x <- A x + b1*s1 (+ b2*s2 when b2 is not null), element by element in that
+ * order, A in the modal form of ykrt_modal. One pass over x: no copy. tmp (nd elements)
+ * holds the dense block's products until the whole block is read.
+ */
+static void ykrt_modal_step(int np, int nr, int nd, const ykrt_real *re, const ykrt_real *im,
+                            const ykrt_real *real, const ykrt_real *dense, ykrt_real *x,
+                            const ykrt_real *b1, ykrt_real s1, const ykrt_real *b2, ykrt_real s2,
+                            ykrt_real *tmp)
 {
     int i;
     for (i = 0; i < np; ++i) {
         const ykrt_real xe = x[2 * i];
         const ykrt_real xo = x[2 * i + 1];
-        out[2 * i] = re[i] * xe + im[i] * xo;
-        out[2 * i + 1] = re[i] * xo - im[i] * xe;
+        ykrt_real ne = re[i] * xe + im[i] * xo;
+        ykrt_real no = re[i] * xo - im[i] * xe;
+        ne = ne + b1[2 * i] * s1;
+        no = no + b1[2 * i + 1] * s1;
+        if (b2) {
+            ne = ne + b2[2 * i] * s2;
+            no = no + b2[2 * i + 1] * s2;
+        }
+        x[2 * i] = ne;
+        x[2 * i + 1] = no;
     }
-    for (i = 0; i < nr; ++i) {
-        out[2 * np + i] = real[i] * x[2 * np + i];
+    for (i = 2 * np; i < 2 * np + nr; ++i) {
+        ykrt_real v = real[i - 2 * np] * x[i];
+        v = v + b1[i] * s1;
+        if (b2) {
+            v = v + b2[i] * s2;
+        }
+        x[i] = v;
     }
     if (nd > 0) {
-        ykrt_dense(nd, dense, x + 2 * np + nr, out + 2 * np + nr);
+        const int k = 2 * np + nr;
+        ykrt_dense(nd, dense, x + k, tmp);
+        for (i = 0; i < nd; ++i) {
+            ykrt_real v = tmp[i] + b1[k + i] * s1;
+            if (b2) {
+                v = v + b2[k + i] * s2;
+            }
+            x[k + i] = v;
+        }
     }
 }
 
-/* x[i] = x[i] + b[i]*s */
-static void ykrt_axpy(int n, const ykrt_real *b, ykrt_real s, ykrt_real *x)
+#ifdef YKRT_DENSE
+/* In place: x <- A x + b1*s1 (+ b2*s2) for a dense row-major n x n A (tmp: n elements). */
+static void ykrt_dense_step(int n, const ykrt_real *A, ykrt_real *x, const ykrt_real *b1,
+                            ykrt_real s1, const ykrt_real *b2, ykrt_real s2, ykrt_real *tmp)
 {
     int i;
+    ykrt_dense(n, A, x, tmp);
     for (i = 0; i < n; ++i) {
-        x[i] = x[i] + b[i] * s;
+        ykrt_real v = tmp[i] + b1[i] * s1;
+        if (b2) {
+            v = v + b2[i] * s2;
+        }
+        x[i] = v;
     }
 }
-
-static void ykrt_copy(int n, const ykrt_real *src, ykrt_real *dst)
-{
-    int i;
-    for (i = 0; i < n; ++i) {
-        dst[i] = src[i];
-    }
-}
+#endif /* YKRT_DENSE */
 
 #ifdef YKRT_LAGUERRE
 /*
@@ -149,35 +177,28 @@ static int ykrt_delay_adv(int len, ykrt_real r, ykrt_real *buf, int head)
 
 /*
  * Bierman's U-D update of P = U D U^T with forgetting (see generator/rls.py for the order):
- * f = U^T phi, g = D f, beta_0 = 1; per j: beta' = beta + f_j g_j, inv' = 1/beta',
- * D_j = min(((D_j beta) inv') inv_lambda, d_max), mu = -(f_j inv),
- * U_ij += k_i mu, k_i += U_ij(old) g_j for i < j, k_j = g_j. Gain K = k * inv_n.
- * n divisions; f, g and k are caller-provided work arrays of n elements.
+ * beta_0 = 1; per j: f_j = phi_j + U_0j phi_0 + ... (column j before it changes), g_j = D_j f_j,
+ * beta' = beta + f_j g_j, inv' = 1/beta', D_j = min(((D_j beta) inv') inv_lambda, d_max),
+ * mu = -(f_j inv), U_ij += k_i mu, k_i += U_ij(old) g_j for i < j, k_j = g_j.
+ * Gain K = k * inv_n, returned in k (n elements). n divisions.
  */
 static void ykrt_ud_update(int n, ykrt_real *U, ykrt_real *D, const ykrt_real *phi,
-                           ykrt_real inv_lambda, ykrt_real d_max, ykrt_real *f, ykrt_real *g,
-                           ykrt_real *k)
+                           ykrt_real inv_lambda, ykrt_real d_max, ykrt_real *k)
 {
     ykrt_real beta = (ykrt_real)1;
     ykrt_real inv = (ykrt_real)1;
     int i, j;
     for (j = 0; j < n; ++j) {
-        ykrt_real acc = phi[j];
+        ykrt_real fj = phi[j];
+        ykrt_real gj, beta_new, inv_new, d, mu;
         for (i = 0; i < j; ++i) {
-            acc = acc + U[YKRT_UIDX(i, j)] * phi[i];
+            fj = fj + U[YKRT_UIDX(i, j)] * phi[i];
         }
-        f[j] = acc;
-    }
-    for (j = 0; j < n; ++j) {
-        g[j] = D[j] * f[j];
-    }
-    for (j = 0; j < n; ++j) {
-        const ykrt_real fj = f[j];
-        const ykrt_real gj = g[j];
-        const ykrt_real beta_new = beta + fj * gj;
-        const ykrt_real inv_new = (ykrt_real)1 / beta_new;
-        const ykrt_real d = ((D[j] * beta) * inv_new) * inv_lambda;
-        const ykrt_real mu = -(fj * inv);
+        gj = D[j] * fj;
+        beta_new = beta + fj * gj;
+        inv_new = (ykrt_real)1 / beta_new;
+        d = ((D[j] * beta) * inv_new) * inv_lambda;
+        mu = -(fj * inv);
         D[j] = (d <= d_max) ? d : d_max;
         for (i = 0; i < j; ++i) {
             const ykrt_real uij = U[YKRT_UIDX(i, j)];

@@ -124,18 +124,22 @@ def _arr(name, values, precision):
 
 
 def _linear_part(prefix, part, state, n_macro, inputs, precision, arrays, name):
+    """The in-place update call of one linear part; ``inputs`` [(vector, scalar), ...], one
+    or two. Returns the call and the tmp size it needs."""
+    (v1, s1), (v2, s2) = inputs[0], (inputs[1] if len(inputs) > 1 else (None, "0"))
+    b2 = f"{name}_{v2}" if v2 else "0"
+    s2 = s2 if v2 else f"({'float' if precision == 'float32' else 'double'})0"
+    tail = f"s->{state}, {name}_{v1}, {s1}, {b2}, {s2}, tmp);"
     if part["kind"] == "dense":
         arrays.append(_arr(f"{prefix}_A", part["A"], precision))
-        call = f"ykrt_dense({n_macro}, {name}_{prefix}_A, s->{state}, tmp);"
-    else:
-        arrays.append(_arr(f"{prefix}_re", part["pair_re"], precision))
-        arrays.append(_arr(f"{prefix}_im", part["pair_im"], precision))
-        arrays.append(_arr(f"{prefix}_real", part["real"], precision))
-        arrays.append(_arr(f"{prefix}_dense", part["dense"], precision))
-        call = (f"ykrt_modal({part['n_pairs']}, {part['n_real']}, {part['n_dense']}, {name}_{prefix}_re, "
-                f"{name}_{prefix}_im, {name}_{prefix}_real, {name}_{prefix}_dense, s->{state}, tmp);")
-    return {"call": call, "n": n_macro, "state": state,
-            "inputs": [{"vec": v, "scalar": s} for v, s in inputs]}
+        return {"call": f"ykrt_dense_step({n_macro}, {name}_{prefix}_A, {tail}",
+                "tmp": int(np.asarray(part["A"]).shape[0])}
+    for k in ("re", "im", "real", "dense"):
+        key = {"re": "pair_re", "im": "pair_im", "real": "real", "dense": "dense"}[k]
+        arrays.append(_arr(f"{prefix}_{k}", part[key], precision))
+    call = (f"ykrt_modal_step({part['n_pairs']}, {part['n_real']}, {part['n_dense']}, {name}_{prefix}_re, "
+            f"{name}_{prefix}_im, {name}_{prefix}_real, {name}_{prefix}_dense, {tail}")
+    return {"call": call, "tmp": int(part["n_dense"])}
 
 
 def render(design, precision=None):
@@ -173,7 +177,7 @@ def render(design, precision=None):
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
-               tmp_size=max(N, NT, NF))
+               tmp_size=max([1] + [part["tmp"] for part in linear]))
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False)
     files = {

@@ -242,7 +242,7 @@ def test_runtime_kernels_against_the_reference():
 #include "ykrt.h"
 float dot(int n, const float *a, const float *x) { return ykrt_dot(n, a, x); }
 void ud(int n, float *U, float *D, const float *phi, float il, float dm, float *k) {
-    float f[64], g[64]; ykrt_ud_update(n, U, D, phi, il, dm, f, g, k); }
+    ykrt_ud_update(n, U, D, phi, il, dm, k); }
 """, include_dirs=[str(rt)], extra_compile_args=["-std=c99", "-O2", "-ffp-contract=off"])
     import tempfile, importlib.util
     so = ffi.compile(tmpdir=tempfile.mkdtemp())
