@@ -25,6 +25,8 @@ class Emulator:
         self.p = p
         with open(elf_path, "rb") as fh:
             elf = ELFFile(fh)
+            if elf.get_section_by_name(".symtab") is None:
+                raise YkgenError(f"'{elf_path}' has no symbol table (stripped); build without -s")
             self.symbols = {s.name: s for s in elf.get_section_by_name(".symtab").iter_symbols() if s.name}
             self.segments = [(s["p_vaddr"], s["p_memsz"], s.data()) for s in elf.iter_segments() if s["p_type"] == "PT_LOAD"]
             self.sections = {s.name: s for s in elf.iter_sections()}
