@@ -185,11 +185,20 @@ def render(design, precision=None):
         f"{name}.c": env.get_template("source.c.j2").render(**ctx),
         f"{name}.json": json.dumps(dict(doc, hash=h), indent=1, sort_keys=True) + "\n",
         f"{name}.cmake": env.get_template("cmake.j2").render(**ctx),
-        "README.md": env.get_template("readme.md.j2").render(**ctx, flops=flop_count(c)),
+        "README.md": env.get_template("readme.md.j2").render(**ctx, flops=flop_count(c), **memory(ctx, arrays, consts)),
     }
     for f in RUNTIME_FILES:
         files[f] = resources.files("ykgen.c_runtime").joinpath(f).read_text()
     return files
+
+
+def memory(ctx, arrays, consts):
+    """Host-independent memory figures for the firmware README: the state struct (reals, then
+    four 32-bit words) and the coefficient data."""
+    size = 4 if ctx["real"] == "float" else 8
+    nq = ctx["nq"]
+    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
+    return {"state_bytes": reals * size + 16, "coeff_bytes": (sum(a["size"] for a in arrays) + len(consts)) * size}
 
 
 def _template(name):

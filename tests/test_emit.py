@@ -170,6 +170,8 @@ def test_sizeof_follows_the_precision(tmp_path):
         ffi, lib, dm = V.build(out, d.name)
         sizes[prec] = ffi.sizeof(f"{d.name}_t")
         assert dm["real"] == ("float" if prec == "float32" else "double")
+    readme = (tmp_path / "float32" / "README.md").read_text()
+    assert f"= {sizes['float32']} bytes" in readme   # the README's figure is the real sizeof on x86-64
     n_real = sizes["float64"] - sizes["float32"]
     assert n_real > 0 and sizes["float64"] > 1.8 * sizes["float32"]
 
