@@ -323,3 +323,42 @@ n_q = 4
     p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", str(design), "-o", str(out), "--precision", "float64"],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+
+
+SANITIZE_MAIN = r"""
+#include <math.h>
+#include "s.h"
+int main(void) {
+    s_t r; long k; unsigned x = 12345u; s_real_t y;
+    s_init(&r);
+    for (k = 0; k < 100000; ++k) {
+        x = x * 1103515245u + 12345u;
+        y = (s_real_t)(((double)(x >> 8) / 16777216.0 - 0.5) * 0.2);
+        if (k % 5003 == 0) y = (s_real_t)NAN;
+        if (k % 7919 == 0) y = (s_real_t)INFINITY;
+        if (k % 10007 == 0) y = (s_real_t)1e30;
+        (void)s_output(&r);
+        s_update(&r, y);
+        if (k % 50000 == 0) s_reset_adaptation(&r);
+        if (k % 30011 == 0) s_set_adaptation(&r, k % 2 ? S_ADAPT_FROZEN : S_ADAPT_ON);
+    }
+    return (int)(s_status(&r) & 0u);
+}
+"""
+
+
+@pytest.mark.parametrize("ov", [{}, {"youla.basis": "spaced_delay", "youla.n_q": 6, "precision": "float64"},
+                                {"realization.kind": "dense"},
+                                {"youla.basis": "delay", "youla.n_q": 2, "youla.tones_hz": [35.0]}])
+def test_address_and_undefined_behaviour_sanitizers(tmp_path, ov):
+    """The emitted code under ASan and UBSan, with NaN, inf and huge measurements and mode
+    changes: no out-of-bounds access, no undefined behaviour."""
+    d, out = gen(tmp_path, name="s", **ov)
+    main = tmp_path / "main.c"
+    main.write_text(SANITIZE_MAIN)
+    exe = tmp_path / "t"
+    subprocess.run(["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                    "-ffp-contract=off", "-I", str(out), str(main), str(out / "s.c"), "-o", str(exe), "-lm"], check=True)
+    p = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "runtime error" not in p.stderr and "AddressSanitizer" not in p.stderr
