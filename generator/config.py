@@ -130,6 +130,9 @@ SCHEMA = {
     "realization": {
         "kind": (_choice("modal", "dense"), "modal"),
     },
+    "safety": {
+        "measurement_limit": (_num(0, lo_open=True, auto=True), AUTO),
+    },
     "simulation": {
         "noise_std": (_num(0), 0.002),
         "tone_amplitude": (_num(0, lo_open=True), 0.08),

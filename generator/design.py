@@ -39,6 +39,7 @@ class Design:
     theta0: np.ndarray
     config: dict = field(default_factory=dict)
     source: str = ""
+    measurement_limit: float = float("inf")
 
     @property
     def G(self):
@@ -137,9 +138,12 @@ def build(cfg, base=".", file=None, plant=None):
         raise e.located(file, "youla")
     d_max = a["p0"] if a["d_max"] == cfgmod.AUTO else a["d_max"]
     theta0 = th.copy() if a["theta0"] == "star" else np.zeros(basis.n_q)
+    ylim = cfg["safety"]["measurement_limit"]
+    if ylim == cfgmod.AUTO:
+        ylim = cfg["simulation"]["adc_full_scale"]
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
-                  list(tones), th, theta0, cfg, str(file))
+                  list(tones), th, theta0, cfg, str(file), float(ylim))
 
 
 def default_tones(pl):
@@ -194,5 +198,5 @@ def coefficients(d, realization=None):
         "fz": fz, "fz_B": fB, "fz_C": fC,
         "basis": basis,
         "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
-        "u_max": d.saturation, "theta0": d.theta0,
+        "u_max": d.saturation, "theta0": d.theta0, "y_max": d.measurement_limit,
     }

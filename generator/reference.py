@@ -23,6 +23,7 @@ DTYPES = {"float32": np.float32, "float64": np.float64}
 
 #: Status bits (sticky), as the C header defines them.
 STATUS_SATURATED = 0x1
+STATUS_INVALID_INPUT = 0x2
 
 
 def seq_dot(a, x):
@@ -163,6 +164,7 @@ class Regulator:
         self.p0 = t(c["p0"])
         self.d_max = t(c["d_max"])
         self.u_max = t(c["u_max"])
+        self.y_max = t(c["y_max"])
         self.theta0 = arr("theta0")
         self.n_q = int(c["basis"]["n_q"])
         self.adapt = True
@@ -179,6 +181,8 @@ class Regulator:
         self.reset_adaptation()
         self.eps = t(0.0)
         self.status = 0
+        self.n_invalid = 0
+        self.n_saturated = 0
         self._prepare()
 
     def reset_adaptation(self):
@@ -205,10 +209,17 @@ class Regulator:
         u_raw = seq_dot(self.obs_F, self.xh) + self.yq
         if u_raw > self.u_max or u_raw < -self.u_max:
             self.status |= STATUS_SATURATED
+            self.n_saturated = (self.n_saturated + 1) & 0xFFFFFFFF
         self.u = self._sat(u_raw)
 
     def update(self, y):
         y = self.t(y)
+        # 0. a non-finite or out-of-range measurement: command 0, nothing else changes
+        if not np.isfinite(y) or y > self.y_max or y < -self.y_max:
+            self.status |= STATUS_INVALID_INPUT
+            self.n_invalid = (self.n_invalid + 1) & 0xFFFFFFFF
+            self.u = self.t(0.0)
+            return
         # 1. innovation
         eps = y - seq_dot(self.obs_C, self.xh)
         self.eps = eps
@@ -242,5 +253,5 @@ class Regulator:
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
-            "status": np.array([self.status], np.uint32),
+            "status": np.array([self.status, self.n_invalid, self.n_saturated], np.uint32),
         }

@@ -54,6 +54,7 @@ typedef struct {{
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
     {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
+    uint32_t n_invalid; uint32_t n_saturated;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -98,7 +99,8 @@ class CRegulator:
     def raw_state(self, nbytes):
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
-        return np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v), s.status
+        return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
+                (s.status, s.n_invalid, s.n_saturated))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -186,7 +188,7 @@ class Lockstep:
         vec = vec.copy()
         for (off, dl), head in zip(self.rot, heads):
             vec[off:off + dl] = vec[off + (head + np.arange(dl)) % dl]
-        return vec, np.array([status], np.uint32)
+        return vec, np.array(status, np.uint32)
 
     def check(self, k):
         if self.report.mismatch is not None:
@@ -204,8 +206,10 @@ class Lockstep:
                 self.report.mismatch = Mismatch(self.run, k, f, i - int(self.offsets[j]),
                                                 _hexbits(rv[i]), _hexbits(cv[i]))
                 return False
-        if rstat[0] != cstat[0]:
-            self.report.mismatch = Mismatch(self.run, k, "status", 0, _hexbits(rstat[0]), _hexbits(cstat[0]))
+        if not np.array_equal(rstat, cstat):
+            j = int(np.argmax(rstat != cstat))
+            f = ("status", "n_invalid", "n_saturated")[j]
+            self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
 
@@ -250,6 +254,10 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
         ls = Lockstep(creg, ref, rep, f"random sequence {i}")
         scale = 10.0 ** rng.uniform(-3, 0)
         ys = scale * rng.standard_normal(random_samples)
+        # faults: NaN, infinities and spikes beyond the measurement limit, now and then
+        bad = rng.choice(random_samples, size=max(1, random_samples // 200), replace=False)
+        ys[bad] = rng.choice([np.nan, np.inf, -np.inf, 100.0 * float(coeffs["y_max"])
+                              if np.isfinite(coeffs["y_max"]) else 1e30], size=len(bad))
         for k, y in enumerate(ys):
             if k == random_samples // 2:  # exercise the adaptation modes too
                 ref.adapt = False

@@ -98,3 +98,26 @@ def test_noise_free_run_converges_to_theta_star():
     th = r.theta[-1]
     np.testing.assert_allclose(th, d.theta_star, rtol=0, atol=2e-3 * np.max(np.abs(d.theta_star)))
     assert np.max(np.abs(d.theta_star)) > 1.0  # not trivially zero
+
+
+def test_invalid_measurements_freeze_the_state(strut):
+    """A NaN, an infinity or a spike beyond the limit: that sample the prepared command becomes
+    0, the status bit and counter are set, and no other state changes; valid samples then run
+    on (and stay finite)."""
+    c = D.coefficients(strut)
+    ys = np.random.default_rng(8).standard_normal(400) * 0.05
+    r = Regulator(c, "float32")
+    for k, y in enumerate(ys):
+        if k in (50, 120, 121, 200):
+            before = r.state()
+            r.update({50: np.nan, 120: np.inf, 121: -np.inf, 200: 1e3}[k])
+            after = r.state()
+            assert after["u"][0] == 0.0 and after["status"][0] & 0x2
+            for key in before:
+                if key not in ("u", "status"):
+                    assert np.array_equal(bits(before[key]), bits(after[key])), key
+        r.update(y)
+    s = r.state()
+    assert s["status"][1] == 4
+    assert all(np.all(np.isfinite(v)) for k, v in s.items() if k != "status")
+    assert np.any(s["theta"] != 0)
