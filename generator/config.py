@@ -132,6 +132,7 @@ SCHEMA = {
     },
     "safety": {
         "measurement_limit": (_num(0, lo_open=True, auto=True), AUTO),
+        "theta_limit": (_num(0, lo_open=True, auto=True), AUTO),
     },
     "simulation": {
         "noise_std": (_num(0), 0.002),

@@ -40,6 +40,7 @@ class Design:
     config: dict = field(default_factory=dict)
     source: str = ""
     measurement_limit: float = float("inf")
+    theta_limit: float = float("inf")
 
     @property
     def G(self):
@@ -138,12 +139,16 @@ def build(cfg, base=".", file=None, plant=None):
         raise e.located(file, "youla")
     d_max = a["p0"] if a["d_max"] == cfgmod.AUTO else a["d_max"]
     theta0 = th.copy() if a["theta0"] == "star" else np.zeros(basis.n_q)
+    tlim = cfg["safety"]["theta_limit"]
+    if tlim == cfgmod.AUTO:
+        # far beyond any theta the design tones need, well below overflow of the Q output
+        tlim = 50.0 * max(1.0, float(np.max(np.abs(th))))
     ylim = cfg["safety"]["measurement_limit"]
     if ylim == cfgmod.AUTO:
         ylim = cfg["simulation"]["adc_full_scale"]
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
-                  list(tones), th, theta0, cfg, str(file), float(ylim))
+                  list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim))
 
 
 def default_tones(pl):
@@ -199,4 +204,5 @@ def coefficients(d, realization=None):
         "basis": basis,
         "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
         "u_max": d.saturation, "theta0": d.theta0, "y_max": d.measurement_limit,
+        "theta_max": d.theta_limit,
     }

@@ -165,6 +165,7 @@ def render(design, precision=None):
     bank_len = nq if b["kind"] == "laguerre" else (nq - 1) * b["spacing"]
     consts = [{"name": "umax", "value": literal(c["u_max"], precision)},
               {"name": "ymax", "value": literal(c["y_max"], precision)},
+              {"name": "tmax", "value": literal(c["theta_max"], precision)},
               {"name": "p0", "value": literal(c["p0"], precision)},
               {"name": "d_max", "value": literal(c["d_max"], precision)},
               {"name": "inv_lambda", "value": literal(c["inv_lambda"], precision)}]
@@ -175,7 +176,7 @@ def render(design, precision=None):
     N, NT, NF = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"])
     ctx = dict(name=name, NAME=NAME, version=__version__, hash=h, plant=design.plant.name,
                fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision=precision,
-               ylim_literal=literal(c["y_max"], precision),
+               ylim_literal=literal(c["y_max"], precision), tlim_literal=literal(c["theta_max"], precision),
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
@@ -200,7 +201,7 @@ def memory(ctx, arrays, consts):
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
-    return {"state_bytes": reals * size + 24, "coeff_bytes": (sum(a["size"] for a in arrays) + len(consts)) * size}
+    return {"state_bytes": reals * size + 28 + (4 if size == 8 else 0), "coeff_bytes": (sum(a["size"] for a in arrays) + len(consts)) * size}
 
 
 def _template(name):

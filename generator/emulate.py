@@ -265,7 +265,7 @@ class TargetRegulator:
         self.output()  # the firmware reads the prepared command every sample
 
     def raw_state(self, nbytes):
-        raw = self.emu.read("ykh_state", nbytes + 24)
+        raw = self.emu.read("ykh_state", nbytes + 28)
         vec = np.frombuffer(raw[:nbytes], self.t)
-        head_r, head_v, status, _, n_inv, n_sat = struct.unpack_from("<iiIiII", raw, nbytes)
-        return vec, (head_r, head_v), (status, n_inv, n_sat)
+        head_r, head_v, status, _, n_inv, n_sat, n_res = struct.unpack_from("<iiIiIII", raw, nbytes)
+        return vec, (head_r, head_v), (status, n_inv, n_sat, n_res)

@@ -24,6 +24,7 @@ DTYPES = {"float32": np.float32, "float64": np.float64}
 #: Status bits (sticky), as the C header defines them.
 STATUS_SATURATED = 0x1
 STATUS_INVALID_INPUT = 0x2
+STATUS_THETA_RESET = 0x4
 
 
 def seq_dot(a, x):
@@ -165,6 +166,7 @@ class Regulator:
         self.d_max = t(c["d_max"])
         self.u_max = t(c["u_max"])
         self.y_max = t(c["y_max"])
+        self.theta_max = t(c["theta_max"])
         self.theta0 = arr("theta0")
         self.n_q = int(c["basis"]["n_q"])
         self.adapt = True
@@ -183,6 +185,7 @@ class Regulator:
         self.status = 0
         self.n_invalid = 0
         self.n_saturated = 0
+        self.n_resets = 0
         self._prepare()
 
     def reset_adaptation(self):
@@ -232,6 +235,11 @@ class Regulator:
             et = e0 - seq_dot(self.theta, phi)
             K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
             self.theta = self.theta + np.array(K, self.t) * et
+            # theta beyond its design-time bound (or NaN): restart the adaptation
+            if not np.all((self.theta >= -self.theta_max) & (self.theta <= self.theta_max)):
+                self.reset_adaptation()
+                self.status |= STATUS_THETA_RESET
+                self.n_resets = (self.n_resets + 1) & 0xFFFFFFFF
         # 3. advance the states
         self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()
@@ -253,5 +261,5 @@ class Regulator:
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
-            "status": np.array([self.status, self.n_invalid, self.n_saturated], np.uint32),
+            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets], np.uint32),
         }

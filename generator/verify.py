@@ -54,7 +54,7 @@ typedef struct {{
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
     {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
-    uint32_t n_invalid; uint32_t n_saturated;
+    uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -100,7 +100,7 @@ class CRegulator:
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
-                (s.status, s.n_invalid, s.n_saturated))
+                (s.status, s.n_invalid, s.n_saturated, s.n_resets))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -208,7 +208,7 @@ class Lockstep:
                 return False
         if not np.array_equal(rstat, cstat):
             j = int(np.argmax(rstat != cstat))
-            f = ("status", "n_invalid", "n_saturated")[j]
+            f = ("status", "n_invalid", "n_saturated", "n_resets")[j]
             self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
