@@ -99,7 +99,6 @@ def check_precision(design, coeffs, prec):
     G = design.G
     Ao = linear_matrix(coeffs["observer"])
     B, L, C, F = (np.asarray(coeffs[k]) for k in ("obs_B", "obs_L", "obs_C", "obs_F"))
-    n, N = G.n, Ao.shape[0]
     cl = np.block([[G.A, np.outer(G.B, F)], [np.outer(L, G.C), Ao + np.outer(B, F) - np.outer(L, C)]])
     checks = {
         "the closed loop of the plant and the central controller": cl,

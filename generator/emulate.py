@@ -79,7 +79,6 @@ class Emulator:
         full = insn.mnemonic.lower()
         if self.p.arch == "arm":
             if m.startswith("v"):
-                self.fp_instructions += 0  # counted at decode time below
                 if m in ("vdiv", "vsqrt"):
                     return c["ddiv"] if ".f64" in full else c["fdiv"]
                 if m in ("vldr",):
@@ -109,7 +108,7 @@ class Emulator:
             if m.startswith(("fdiv", "fsqrt")):
                 return c["fdiv"]
             return c["fp"]
-        if m in ("lw", "lh", "lb", "lhu", "lbu", "c") and m != "c" or full.startswith(("c.lw", "c.lwsp")):
+        if m in ("lw", "lh", "lb", "lhu", "lbu") or full.startswith(("c.lw", "c.lwsp")):
             return c["load"]
         if m in ("sw", "sh", "sb") or full.startswith(("c.sw", "c.swsp")):
             return c["store"]

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from . import emit
+from .design import coefficients
 from . import simulate as sim
-from .design import coefficients, load_design
-from .errors import YkgenError
 from .reference import Regulator
 from .targets import build_image, profile
 from .verify import Lockstep, Report, _dims
@@ -53,7 +52,6 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         ls = Lockstep(treg, ref, rep, f"scenario {scenario} on {target}")
         sc = sim.scenario(d, scenario)
         sc = copy.copy(sc)
-        n_keep = int(round(seconds * d.plant.fs))
         sc.segments = sc.segments[:max(1, int(np.ceil(seconds / sc.segment_s)))]
         sc.segment_s = min(sc.segment_s, seconds)
         run = sim.run(d, sc, p.precision, on_sample=ls.step, regulator=ref)

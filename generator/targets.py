@@ -8,14 +8,11 @@ NAME_output through argument-free wrappers, the same on every ABI.
 """
 import os
 import shutil
-import struct
 import subprocess
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
 from .errors import YkgenError
 

@@ -1,10 +1,8 @@
 """Emitted C: bit-exactness against the reference, the C rules, the API, the generator's
 guarantees (deterministic, atomic, validated)."""
-import ctypes
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +14,6 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from ykgen import design as D, emit, verify as V
 from ykgen.errors import YkgenError
 from ykgen.plant import random_stable
-from ykgen.reference import Regulator
 
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion", "-Wdouble-promotion",
           "-Wshadow", "-Werror", "-ffp-contract=off", "-O2"]

@@ -2,7 +2,6 @@
 import struct
 
 import numpy as np
-import pytest
 
 from ykgen import design as D, simulate as S
 from ykgen.reference import Regulator, seq_dot

@@ -1,6 +1,5 @@
 """Soak: 10 million samples of the compiled step with randomly scheduled faults
 (tests/c/soak.c), and the theta-bound safeguard, bit for bit against the reference."""
-import re
 import subprocess
 from pathlib import Path
 
