@@ -182,15 +182,27 @@ static int ykrt_delay_adv(int len, ykrt_real r, ykrt_real *buf, int head)
  * mu = -(f_j inv), U_ij += k_i mu, k_i += U_ij(old) g_j for i < j, k_j = g_j.
  * Gain K = k * inv_n, returned in k (n elements). n divisions.
  */
+/* Every dimension is a compile-time constant once these static functions are inlined, so the
+   loops can be unrolled in full: then k and phi live in registers instead of memory. */
+#if defined(__clang__)
+#define YKRT_UNROLL _Pragma("clang loop unroll(full)")
+#elif defined(__GNUC__) && __GNUC__ >= 8
+#define YKRT_UNROLL _Pragma("GCC unroll 64")
+#else
+#define YKRT_UNROLL
+#endif
+
 static void ykrt_ud_update(int n, ykrt_real *U, ykrt_real *D, const ykrt_real *phi,
                            ykrt_real inv_lambda, ykrt_real d_max, ykrt_real *k)
 {
     ykrt_real beta = (ykrt_real)1;
     ykrt_real inv = (ykrt_real)1;
     int i, j;
+    YKRT_UNROLL
     for (j = 0; j < n; ++j) {
         ykrt_real fj = phi[j];
         ykrt_real gj, beta_new, inv_new, d, mu;
+        YKRT_UNROLL
         for (i = 0; i < j; ++i) {
             fj = fj + U[YKRT_UIDX(i, j)] * phi[i];
         }
@@ -200,6 +212,7 @@ static void ykrt_ud_update(int n, ykrt_real *U, ykrt_real *D, const ykrt_real *p
         d = ((D[j] * beta) * inv_new) * inv_lambda;
         mu = -(fj * inv);
         D[j] = (d <= d_max) ? d : d_max;
+        YKRT_UNROLL
         for (i = 0; i < j; ++i) {
             const ykrt_real uij = U[YKRT_UIDX(i, j)];
             U[YKRT_UIDX(i, j)] = uij + k[i] * mu;
@@ -209,6 +222,7 @@ static void ykrt_ud_update(int n, ykrt_real *U, ykrt_real *D, const ykrt_real *p
         beta = beta_new;
         inv = inv_new;
     }
+    YKRT_UNROLL
     for (j = 0; j < n; ++j) {
         k[j] = k[j] * inv;
     }

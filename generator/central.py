@@ -106,7 +106,9 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
     rho = control_weight * gmax ** 2
     Qx = np.outer(Ctil, Ctil)
     try:
-        K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]))
+        # method="scipy" always: with slycot installed python-control would switch solvers,
+        # and the coefficients (and their hash) must not depend on what else is installed
+        K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]), method="scipy")
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the LQR Riccati equation has no stabilizing solution ({e})") from None
     F = -np.asarray(K).ravel()
@@ -122,7 +124,7 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # form itself for exact symmetry, which rounding can break.
         W = Gn @ Qn @ Gn.T
         W = 0.5 * (W + W.T)
-        Lp, _, _ = control.dlqe(Atil, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]))
+        Lp, _, _ = control.dlqe(Atil, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]), method="scipy")
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
                          "may be too close to the unit circle") from None

@@ -70,11 +70,11 @@ def cmd_simulate(args):
     from . import simulate as sim
     _check_writable(args.json)
     d = load_design(args.design, _overrides(args))
-    names = args.scenario or sim.scenario_names(d)
+    names = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     scenarios = [sim.scenario(d, n) for n in names]  # all checked before any runs
     results = []
     for sc in scenarios:
-        r = sim.run(d, sc)
+        r = sim.fault_run(d, sc)
         m = dict(r.metrics)
         m["precision"] = d.precision
         results.append(m)
@@ -97,6 +97,13 @@ def _format_metrics(d, m):
             f"  | {tones} | {s['sigma_off']:.4f} | {s['sigma_on']:.4f} | {s['attenuation_db']:.2f} dB | "
             f"{s['min_tone_suppression_db']:.1f} dB | {s['max_amplification_db']:.1f} dB at "
             f"{s['max_amplification_hz']:.0f} Hz | {s['response_time_s']:.3f} s |")
+    for i, seg in enumerate(m["segments"]):
+        if "recovery_s" in seg:
+            lines.append(f"  change {i} ({seg['start_s']:g} s): within 1 dB of a run that had these tones from its "
+                         f"start {seg['recovery_s']:.3f} s after the change")
+    for f in m.get("recovery", []):
+        lines.append(f"  {f['kind']} fault {f['start_s']:g}-{f['end_s']:g} s: back within 1 dB of the fault-free "
+                     f"run {f['recovery_s']:.3f} s after its end")
     lines.append(f"  max |theta| {m['max_abs_theta']:.2f}, max |u| {m['max_abs_u']:.3f}")
     return "\n".join(lines)
 
@@ -129,7 +136,7 @@ def cmd_verify(args):
         ov.pop("precision", None)
         precisions = ["float32", "float64"]
     d = load_design(args.design, ov)
-    scen = args.scenario or sim.scenario_names(d)
+    scen = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     for n in scen:
         sim.scenario(d, n)  # unknown names fail before any work
     doc = {"design": d.name, "plant": d.plant.name, "precisions": [], "files": [], "ok": True}
@@ -213,10 +220,22 @@ def cmd_size(args):
     for t in targets:
         rows.append(sizing.size_target(d, t, args.clock_hz, args.scenario, args.seconds, args.toolchain,
                                        args.fraction))
+    compare = None
+    if d.realization == "modal" and not args.no_compare:
+        # the same design in the dense realization, on the first target, for comparison
+        ov = dict(_design_overrides(args))
+        ov["realization.kind"] = "dense"
+        dd = load_design(args.design, ov)
+        compare = sizing.size_target(dd, targets[0], args.clock_hz, args.scenario, args.seconds, args.toolchain,
+                                     args.fraction)
+        compare["target"] = f"{targets[0]}, dense"
     print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {args.clock_hz / 1e6:g} MHz, "
           f"{rows[0]['samples']} samples of scenario {args.scenario}; cycles are estimates from each core's "
           "documented instruction timings")
-    print(sizing.markdown(rows))
+    print(sizing.markdown(rows + ([compare] if compare else [])))
+    if compare:
+        ratio = compare["instructions"]["max"] / rows[0]["instructions"]["max"]
+        print(f"the modal realization runs {ratio:.2f} x fewer instructions a sample than the dense one on {targets[0]}")
     over = []
     for r in rows:
         if args.budget_cycles is not None and r["cycles_estimate"]["max"] > args.budget_cycles:
@@ -230,8 +249,23 @@ def cmd_size(args):
     for line in over:
         print("over budget: " + line if "budget" in line else line)
     if args.json:
-        _atomic_write(args.json, json.dumps({"design": d.name, "targets": rows, "ok": not over}, indent=2) + "\n")
+        _atomic_write(args.json, json.dumps({"design": d.name, "targets": rows, "dense_comparison": compare,
+                                             "ok": not over}, indent=2) + "\n")
     return 1 if over else 0
+
+
+def cmd_pil(args):
+    from .design import load_design
+    from . import pil
+    _check_writable(args.json)
+    pil.board(args.target)  # unknown names fail before any work
+    d = load_design(args.design, _design_overrides(args))
+    r = pil.run_pil(d, args.target, args.scenario, args.seconds, args.toolchain, keep_trace=False)
+    print(_format_metrics(d, r["metrics"]))
+    print(pil.summary(r))
+    if args.json:
+        _atomic_write(args.json, json.dumps(r, indent=2) + "\n")
+    return 0 if r["bit_exact"] and not r["telemetry_mismatch"] else 1
 
 
 def build_parser():
@@ -248,7 +282,7 @@ def build_parser():
         s.add_argument("--precision", choices=("float32", "float64"))
         s.set_defaults(func=func)
         if name == "simulate":
-            s.add_argument("--scenario", action="append", help="scenario name (repeatable; default: all)")
+            s.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the paper's and the design's; \"faults\": every fault scenario)")
             s.add_argument("--json", help="also write the metrics as JSON to this file")
     g = sub.add_parser("generate", help="emit the C99 regulator")
     g.add_argument("design", nargs="?", default="strut")
@@ -261,7 +295,7 @@ def build_parser():
     v.add_argument("--against", help="check this generated directory instead of a fresh one")
     v.add_argument("--prefix")
     v.add_argument("--precision", choices=("float32", "float64", "both"))
-    v.add_argument("--scenario", action="append", help="scenario name (repeatable; default: all)")
+    v.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the paper's and the design's; \"faults\": every fault scenario)")
     v.add_argument("--random", type=int, default=3, help="random input sequences (default 3)")
     v.add_argument("--random-samples", type=int, default=2000)
     v.add_argument("--json", help="also write the report as JSON to this file")
@@ -272,6 +306,8 @@ def build_parser():
     z.add_argument("--list-targets", action="store_true")
     z.add_argument("--clock-hz", type=float, default=168e6)
     z.add_argument("--scenario", default="case1")
+    z.add_argument("--no-compare", action="store_true",
+                   help="skip the dense realization's row (by default sized on the first target beside the modal one)")
     z.add_argument("--seconds", type=float, default=0.5, help="seconds of the scenario to emulate (default 0.5)")
     z.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
     z.add_argument("--fraction", type=float, default=0.5, help="period fraction for the largest order that fits")
@@ -281,6 +317,15 @@ def build_parser():
     z.add_argument("--budget-ram", type=float)
     z.add_argument("--json")
     z.set_defaults(func=cmd_size)
+    q = sub.add_parser("pil", help="run the firmware example in an emulator as the regulator of a scenario")
+    q.add_argument("design", nargs="?", default="strut")
+    q.add_argument("--target", required=True, help="cortex-m4f, rv32imf or rv32imac")
+    q.add_argument("--scenario", default="case1")
+    q.add_argument("--seconds", type=float, help="seconds of the scenario to run (default: all of it)")
+    q.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
+    q.add_argument("--prefix")
+    q.add_argument("--json")
+    q.set_defaults(func=cmd_pil)
     return p
 
 

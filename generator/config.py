@@ -133,6 +133,7 @@ SCHEMA = {
     "safety": {
         "measurement_limit": (_num(0, lo_open=True, auto=True), AUTO),
         "theta_limit": (_num(0, lo_open=True, auto=True), AUTO),
+        "resume_holdoff_s": (_num(0, 10), 0.05),
     },
     "simulation": {
         "noise_std": (_num(0), 0.002),
@@ -147,7 +148,10 @@ SCHEMA = {
     },
 }
 
-SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std"}
+SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std", "faults",
+                 "plant_frequency_scale"}
+FAULT_KEYS = {"kind": True, "start_s": True, "duration_s": True, "value": False, "period": False}
+FAULT_KINDS = ("nan", "stuck", "spike", "burst", "silence")
 
 
 def validate(raw, file=None):
@@ -181,30 +185,75 @@ def validate(raw, file=None):
         raise YkgenError("must be a table of scenarios", file, "scenarios")
     out["scenarios"] = {}
     for name, s in scen.items():
-        key = f"scenarios.{name}"
-        if not isinstance(s, dict):
-            raise YkgenError("must be a table", file, key)
-        for k in s:
-            if k not in SCENARIO_KEYS:
-                raise YkgenError(f"unknown key; known: {', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
-        segs = s.get("segments")
-        if not isinstance(segs, list) or not segs:
-            raise YkgenError("must be a non-empty list of tone lists, e.g. [[60, 65], [40, 55]]", file, f"{key}.segments")
-        for seg in segs:
-            _numlist(0, positive=True)(seg, f"{key}.segments")
-        for k in ("duration_s", "settle_s"):
-            if k in s:
-                _num(0, lo_open=True)(s[k], f"{key}.{k}")
-        for k in ("amplitude", "noise_std"):
-            if k in s:
-                _num(0)(s[k], f"{key}.{k}")
-        out["scenarios"][name] = s
+        try:
+            key = f"scenarios.{name}"
+            if not isinstance(s, dict):
+                raise YkgenError("must be a table", file, key)
+            for k in s:
+                if k not in SCENARIO_KEYS:
+                    raise YkgenError(f"unknown key; known: {', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
+            segs = s.get("segments")
+            if not isinstance(segs, list) or not segs:
+                raise YkgenError("must be a non-empty list of tone lists, e.g. [[60, 65], [40, 55]]", file, f"{key}.segments")
+            for seg in segs:
+                _numlist(0, positive=True)(seg, f"{key}.segments")
+            for k in ("duration_s", "settle_s"):
+                if k in s:
+                    _num(0, lo_open=True)(s[k], f"{key}.{k}")
+            for k in ("amplitude", "noise_std"):
+                if k in s:
+                    _num(0)(s[k], f"{key}.{k}")
+            if "plant_frequency_scale" in s:
+                _num(0.1, 10)(s["plant_frequency_scale"], f"{key}.plant_frequency_scale")
+            s = dict(s)
+            s["faults"] = _faults(s.get("faults", []), file, f"{key}.faults")
+            n_seg = len(segs)
+            total = float(s.get("duration_s", 5.0 * n_seg))
+            for i, f in enumerate(s["faults"]):
+                if f["start_s"] + f["duration_s"] > total + 1e-9:
+                    raise YkgenError(f"ends at {f['start_s'] + f['duration_s']:g} s, after the scenario's end "
+                                     f"({total:g} s)", file, f"{key}.faults[{i}]")
+            out["scenarios"][name] = s
+        except YkgenError as e:
+            raise e.located(file) from None
     p = out["plant"]
     if p["example"] is None and p["secondary"] is None:
         raise YkgenError("the design names no plant: set plant.example (\"strut\" or \"gipsa\") "
                          "or a [plant.secondary] model", file, "plant")
     if p["example"] is not None and p["secondary"] is not None:
         raise YkgenError("give either plant.example or [plant.secondary], not both", file, "plant")
+    return out
+
+
+def _faults(v, file, key):
+    """A scenario's faults: a list of tables {kind, start_s, duration_s[, value][, period]}."""
+    if not isinstance(v, list):
+        raise YkgenError("must be a list of fault tables, e.g. [{kind = \"nan\", start_s = 3, duration_s = 0.5}]",
+                         file, key)
+    out = []
+    for i, f in enumerate(v):
+        k = f"{key}[{i}]"
+        if not isinstance(f, dict):
+            raise YkgenError("must be a table {kind, start_s, duration_s}", file, k)
+        for name in f:
+            if name not in FAULT_KEYS:
+                raise YkgenError(f"unknown key; known: {', '.join(FAULT_KEYS)}", file, f"{k}.{name}")
+        for name, required in FAULT_KEYS.items():
+            if required and name not in f:
+                raise YkgenError("missing", file, f"{k}.{name}")
+        if f["kind"] not in FAULT_KINDS:
+            raise YkgenError(f"must be one of {', '.join(FAULT_KINDS)}, got {f['kind']!r}", file, f"{k}.kind")
+        g = {"kind": f["kind"]}
+        try:
+            g["start_s"] = float(_num(0)(f["start_s"], f"{k}.start_s"))
+            g["duration_s"] = float(_num(0, lo_open=True)(f["duration_s"], f"{k}.duration_s"))
+            g["value"] = float(_num(0)(f.get("value", 0.0), f"{k}.value"))
+            g["period"] = int(_num(1, integer=True)(f.get("period", 1), f"{k}.period"))
+        except YkgenError as e:
+            raise e.located(file) from None
+        if g["kind"] == "spike" and not g["value"]:
+            g["value"] = 100.0
+        out.append(g)
     return out
 
 

@@ -41,6 +41,7 @@ class Design:
     source: str = ""
     measurement_limit: float = float("inf")
     theta_limit: float = float("inf")
+    holdoff: int = 0
 
     @property
     def G(self):
@@ -148,7 +149,8 @@ def build(cfg, base=".", file=None, plant=None):
         ylim = cfg["simulation"]["adc_full_scale"]
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
-                  list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim))
+                  list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
+                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)))
 
 
 def default_tones(pl):
@@ -204,5 +206,5 @@ def coefficients(d, realization=None):
         "basis": basis,
         "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
         "u_max": d.saturation, "theta0": d.theta0, "y_max": d.measurement_limit,
-        "theta_max": d.theta_limit,
+        "theta_max": d.theta_limit, "holdoff": d.holdoff,
     }

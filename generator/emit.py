@@ -167,7 +167,8 @@ def render(design, precision=None):
               {"name": "tmax", "value": literal(c["theta_max"], precision)},
               {"name": "p0", "value": literal(c["p0"], precision)},
               {"name": "d_max", "value": literal(c["d_max"], precision)},
-              {"name": "inv_lambda", "value": literal(c["inv_lambda"], precision)}]
+              {"name": "inv_lambda", "value": literal(c["inv_lambda"], precision)},
+              {"name": "holdoff", "value": f"{int(c['holdoff'])}u"}]
     if b["kind"] == "laguerre":
         consts += [{"name": "pole", "value": literal(b["pole"], precision)},
                    {"name": "gain", "value": literal(b["gain"], precision)},
@@ -179,7 +180,7 @@ def render(design, precision=None):
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
-               tmp_size=max([1] + [part["tmp"] for part in linear]))
+               tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]))
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False)
     files = {
@@ -200,7 +201,10 @@ def memory(ctx, arrays, consts):
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
-    return {"state_bytes": reals * size + 28 + (4 if size == 8 else 0), "coeff_bytes": (sum(a["size"] for a in arrays) + len(consts)) * size}
+    ints = 8 * 4  # head_r, head_v, status, adapt, the three counters, hold
+    pad = (-ints) % size
+    n_real_consts = len([c for c in consts if c["name"] != "holdoff"])
+    return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}
 
 
 def _template(name):

@@ -167,6 +167,7 @@ class Regulator:
         self.u_max = t(c["u_max"])
         self.y_max = t(c["y_max"])
         self.theta_max = t(c["theta_max"])
+        self.holdoff = int(c.get("holdoff", 0))
         self.theta0 = arr("theta0")
         self.n_q = int(c["basis"]["n_q"])
         self.adapt = True
@@ -186,6 +187,7 @@ class Regulator:
         self.n_invalid = 0
         self.n_saturated = 0
         self.n_resets = 0
+        self.hold = 0
         self._prepare()
 
     def reset_adaptation(self):
@@ -209,18 +211,31 @@ class Regulator:
         self.r = seq_dot(self.fz_C, self.xf)
         psi = self.bank_r.output(self.r)
         self.yq = seq_dot(self.theta, psi)
-        u_raw = seq_dot(self.obs_F, self.xh) + self.yq
+        fx = seq_dot(self.obs_F, self.xh)
+        u_raw = fx + self.yq
         if u_raw > self.u_max or u_raw < -self.u_max:
             self.status |= STATUS_SATURATED
             self.n_saturated = (self.n_saturated + 1) & 0xFFFFFFFF
-        self.u = self._sat(u_raw)
+            self.u = self._sat(u_raw)
+            # the Q part actually applied: the T12 filter of y_Q must see what the plant gets
+            self.yq = self.u - fx
+            # and the next update does not adapt: a clipped command means a disturbance beyond
+            # the actuator, which theta must not chase
+            self.hold = max(self.hold, 1)
+        else:
+            self.u = u_raw
 
     def update(self, y):
         y = self.t(y)
-        # 0. a non-finite or out-of-range measurement: command 0, nothing else changes
+        # 0. a non-finite or out-of-range measurement: the observer coasts on the command it
+        #    applied (a time update without a measurement), the command is 0, the adaptation
+        #    and the Youla filters stop, and the adaptation stays paused for `holdoff` valid
+        #    samples after the last bad one, while the observer re-converges
         if not np.isfinite(y) or y > self.y_max or y < -self.y_max:
             self.status |= STATUS_INVALID_INPUT
             self.n_invalid = (self.n_invalid + 1) & 0xFFFFFFFF
+            self.hold = self.holdoff
+            self.xh = self.obs.advance(self.xh, [(self.obs_B, self.u), (self.obs_L, self.t(0.0))])
             self.u = self.t(0.0)
             return
         # 1. innovation
@@ -230,7 +245,9 @@ class Regulator:
         v = seq_dot(self.t12_C, self.xv)
         c = seq_dot(self.t12_C, self.xc)
         phi = -self.bank_v.output(v)
-        if self.adapt:
+        if self.hold > 0:
+            self.hold -= 1
+        elif self.adapt:
             e0 = y - c
             et = e0 - seq_dot(self.theta, phi)
             K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
@@ -261,5 +278,5 @@ class Regulator:
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
-            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets], np.uint32),
+            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold], np.uint32),
         }

@@ -11,7 +11,10 @@ Metric definitions (docs/simulation.md):
   off-run's peak within +/- 2 bins; suppression = 10 lg(P_off / P_on) at that bin;
 - largest amplification: max over bins above 2 Hz of 10 lg(P_on / P_off);
 - response time after a change: the time from the change until the residual's RMS over a
-  centred 50 ms window falls to and stays below 2 x the segment's steady-state sigma_on.
+  centred 50 ms window falls to and stays below 2 x the segment's steady-state sigma_on;
+- recovery after a fault: the time from the fault's end until the residual's RMS over a
+  centred 500 ms window falls to and stays within 1 dB of the same RMS of the fault-free twin
+  run (same disturbance and noise sequences, no fault).
 """
 from dataclasses import dataclass, field
 
@@ -39,11 +42,35 @@ class Scenario:
     dac_full_scale: float = 10.0
     plant_frequency_scale: float = 1.0
     description: str = ""
+    faults: list = field(default_factory=list)
+    twin_segments: bool = False   # judge each change against a run that had the new tones all along
 
     @property
     def duration_s(self):
         return self.segment_s * len(self.segments)
 
+
+@dataclass
+class Fault:
+    """One fault of a scenario, from ``start_s`` for ``duration_s``:
+    - ``nan``: the measurement the regulator receives is NaN (a sensor dropout);
+    - ``stuck``: it repeats the last value before the fault (a frozen ADC or bus);
+    - ``spike``: every ``period`` samples it is ``value`` x the ADC full scale (a corrupted
+      transfer; an ADC itself would clip);
+    - ``burst``: the disturbance is ``value`` times larger (drives the command into saturation);
+    - ``silence``: no disturbance at all, sensor noise only."""
+    kind: str
+    start_s: float
+    duration_s: float
+    value: float = 0.0
+    period: int = 1
+
+    @property
+    def end_s(self):
+        return self.start_s + self.duration_s
+
+
+from .config import FAULT_KINDS  # noqa: E402,F401  (one list for the file check and the simulator)
 
 BUILTIN = {
     "case1": ([[35.0, 70.0, 105.0]], 10.0, "the paper's case one: 35, 70 and 105 Hz"),
@@ -52,8 +79,40 @@ BUILTIN = {
 }
 
 
-def scenario_names(design):
-    return list(BUILTIN) + [n for n in design.config.get("scenarios", {}) if n not in BUILTIN]
+# Fault scenarios (issue: robustness): case one's tones, 8 s, one fault from 3 s; the
+# regulator has converged by then, and 4 s remain to watch the recovery. "jumps" and the
+# plant shifts have no fault window; they are judged by the response after each change.
+CASE1 = [35.0, 70.0, 105.0]
+FAULTS = {
+    "fault-nan": ([CASE1], 8.0, [Fault("nan", 3.0, 0.5)], 1.0, "sensor dropout: NaN for 0.5 s"),
+    "fault-stuck": ([CASE1], 8.0, [Fault("stuck", 3.0, 0.5)], 1.0, "stuck sensor for 0.5 s"),
+    "fault-spike": ([CASE1], 8.0, [Fault("spike", 3.0, 0.5, 100.0, 50)], 1.0,
+                    "spikes of 100 x full scale, every 25 ms for 0.5 s"),
+    "fault-saturation": ([CASE1], 8.0, [Fault("burst", 3.0, 2.0, 0.0)], 1.0,
+                         "actuator saturated for 2 s: a disturbance burst that needs twice the command limit"),
+    "fault-silence": ([CASE1], 25.0, [Fault("silence", 3.0, 15.0)], 1.0,
+                      "15 s without any disturbance, then the tones return"),
+    "fault-jumps": ([CASE1, [50.0, 90.0], [120.0], [40.0, 75.0, 110.0]], 12.0, [], 1.0,
+                    "abrupt tone jumps every 3 s"),
+    "plant-low": ([[60.0, 65.0], [40.0, 55.0], [55.0, 60.0]], 15.0, [], 0.9,
+                  "case two on a true plant with its resonances 10 % lower than the model's"),
+    "plant-high": ([[60.0, 65.0], [40.0, 55.0], [55.0, 60.0]], 15.0, [], 1.1,
+                   "case two on a true plant with its resonances 10 % higher than the model's"),
+}
+
+
+def scenario_names(design, faults=False):
+    """The paper's scenarios and the design's own; with ``faults``, the fault scenarios too."""
+    names = list(BUILTIN) + [n for n in design.config.get("scenarios", {}) if n not in BUILTIN]
+    return names + [n for n in FAULTS if n not in names] if faults else names
+
+
+def expand_names(design, names):
+    """Scenario names with "faults" standing for every fault scenario."""
+    out = []
+    for n in names:
+        out += [f for f in FAULTS if f not in out] if n == "faults" else ([n] if n not in out else [])
+    return out
 
 
 def scenario(design, name):
@@ -67,19 +126,32 @@ def scenario(design, name):
         amp = float(u.get("amplitude", s["tone_amplitude"]))
         noise = float(u.get("noise_std", s["noise_std"]))
         settle = float(u.get("settle_s", min(2.0, seg_s / 2)))
+        faults = [Fault(**f) for f in u.get("faults", [])]
+        twins = False
+        scale = float(u.get("plant_frequency_scale", s["plant_frequency_scale"]))
     elif name in BUILTIN:
         segs, seg_s, desc = BUILTIN[name]
         amp, noise, settle = s["tone_amplitude"], s["noise_std"], 2.0
+        faults, scale, twins = [], s["plant_frequency_scale"], False
+    elif name in FAULTS:
+        segs, dur, faults, scale, desc = FAULTS[name]
+        seg_s = dur / len(segs)
+        amp, noise, settle = s["tone_amplitude"], s["noise_std"], min(2.0, seg_s / 2)
+        twins = len(segs) > 1
     else:
-        raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design))}")
+        raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design, True))}")
     nyq = 0.5 * design.plant.fs
     for seg in segs:
         for f in seg:
             if f >= nyq:
                 raise YkgenError(f"scenario '{name}': tone {f:g} Hz is above the Nyquist frequency {nyq:g} Hz")
+    for f in faults:
+        if f.end_s > seg_s * len(segs) + 1e-9:
+            raise YkgenError(f"scenario '{name}': the {f.kind} fault ends at {f.end_s:g} s, after the "
+                             f"scenario's end ({seg_s * len(segs):g} s)")
     return Scenario(name, segs, seg_s, amp, s["amplitude_at"], noise, settle, s["seed"],
                     s["adc_bits"], s["adc_full_scale"], s["dac_bits"], s["dac_full_scale"],
-                    s["plant_frequency_scale"], desc)
+                    scale, desc, faults, twins)
 
 
 def disturbance(design, sc):
@@ -147,6 +219,15 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
     n = wd.shape[0]
     rng = np.random.default_rng(sc.seed + 1000)
     noise = sc.noise_std * rng.standard_normal(n)
+    fs = design.plant.fs
+    windows = [(f, int(round(f.start_s * fs)), int(round(f.end_s * fs))) for f in sc.faults]
+    for f, a, b in windows:
+        if f.kind == "burst":
+            wd[a:b] *= f.value
+        elif f.kind == "silence":
+            wd[a:b] = 0.0
+    sensor = [(f, a, b) for f, a, b in windows if f.kind in ("nan", "stuck", "spike")]
+    held = 0.0
     G = perturbed(design.G, sc.plant_frequency_scale)
     A, B, C = G.A, G.B, G.C
     x = np.zeros(G.n)
@@ -165,6 +246,15 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
         e[k] = y
         if lsb_a:
             y = min(max(round(y / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
+        for f, a, b in sensor:
+            if a <= k < b:
+                if f.kind == "nan":
+                    y = float("nan")
+                elif f.kind == "stuck":
+                    y = held
+                elif (k - a) % f.period == 0:
+                    y = f.value * adc_fs
+        held = y if not sensor or not any(a <= k < b for _, a, b in sensor) else held
         reg.update(y)
         if on_sample is not None:
             on_sample(k, y, reg)
@@ -231,3 +321,78 @@ def metrics(r):
         "max_abs_u": float(np.max(np.abs(r.u))),
         "noise_std": sc.noise_std,
     }
+
+
+def _moving_rms(x, win):
+    return np.sqrt(np.convolve(np.asarray(x) ** 2, np.ones(win) / win, mode="same"))
+
+
+def _settle_time(rms, limit, a, b, win):
+    """Seconds-in-samples from a until rms stays at or below limit up to b (windows wholly
+    inside [a, b))."""
+    stop = max(a + 1, b - win // 2)
+    lim = limit[a:stop] if np.ndim(limit) else limit
+    above = np.nonzero(rms[a:stop] > lim)[0]
+    return 0 if len(above) == 0 else int(above[-1] + 1)
+
+
+RECOVERY_WINDOW_S = 0.5
+RECOVERY_DB = 1.0
+
+
+def fault_run(design, sc, precision=None, regulator=None, on_sample=None, make_regulator=None):
+    """Run a scenario with its faults and its fault-free twin; the Run's metrics gain
+    ``recovery``: per fault, the seconds from its end until the residual's centred 500 ms RMS
+    is within 1 dB of the twin's and stays there (to the next fault or the scenario's end),
+    and, per segment, ``recovery_1db_s``: the seconds from the segment's start until that RMS
+    is within 1 dB of the segment's own steady-state sigma_on.
+    ``make_regulator()``, if given, makes the fresh regulator of each run (e.g. the compiled C,
+    which is faster); ``regulator`` is the one for the faulty run."""
+    import copy
+    fresh = make_regulator or (lambda: None)
+    fs = design.plant.fs
+    twin = None
+    if sc.faults:
+        twin_sc = copy.copy(sc)
+        twin_sc.faults = []
+        twin = run(design, twin_sc, precision, regulator=fresh())
+        # A burst with no factor given needs twice the command limit: the factor from the
+        # largest command of the fault-free run before the burst.
+        faults = []
+        for f in sc.faults:
+            if f.kind == "burst" and not f.value:
+                a = int(round(f.start_s * fs))
+                f = Fault(f.kind, f.start_s, f.duration_s,
+                          2.0 * design.saturation / max(1e-12, float(np.max(np.abs(twin.u[a // 2:a])))), f.period)
+            faults.append(f)
+        sc = copy.copy(sc)
+        sc.faults = faults
+    r = run(design, sc, precision, on_sample=on_sample, regulator=regulator if regulator is not None else fresh())
+    win = int(round(RECOVERY_WINDOW_S * fs))
+    rms = _moving_rms(r.e, win)
+    k = 10 ** (RECOVERY_DB / 20)
+    n_seg = int(round(sc.segment_s * fs))
+    for i, seg in enumerate(r.metrics["segments"]):
+        a = i * n_seg
+        seg["recovery_1db_s"] = _settle_time(rms, k * seg["sigma_on"], a, a + n_seg, win) / fs
+    if sc.twin_segments:
+        for i, seg in enumerate(r.metrics["segments"][1:], start=1):
+            tw = copy.copy(sc)
+            tw.segments = [sc.segments[i]] * len(sc.segments)
+            tw.faults, tw.twin_segments = [], False
+            tw_rms = _moving_rms(run(design, tw, precision, regulator=fresh()).e, win)
+            a = i * n_seg
+            seg["recovery_s"] = _settle_time(rms, k * tw_rms, a, a + n_seg, win) / fs
+    rec = []
+    if twin is not None:
+        twin_rms = _moving_rms(twin.e, win)
+        starts = sorted(int(round(f.start_s * fs)) for f in sc.faults)
+        for f in sc.faults:
+            b = int(round(f.end_s * fs))
+            nxt = min([s for s in starts if s >= b] + [len(r.e)])
+            t = _settle_time(rms, k * twin_rms, b, nxt, win) / fs
+            rec.append({"kind": f.kind, "start_s": f.start_s, "end_s": f.end_s, "value": f.value, "recovery_s": t,
+                        "twin_sigma": float(np.std(twin.e[b:nxt])), "sigma": float(np.std(r.e[b:nxt]))})
+        r.twin = twin
+    r.metrics["recovery"] = rec
+    return r

@@ -64,7 +64,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
                 continue
             sect = emu.section_names.get(shndx, "") if isinstance(shndx, int) else ""
             if typ == "STT_FUNC":
-                if name.startswith(pre):
+                # the runtime's static functions the compiler kept out of line are the regulator's code
+                if name.startswith((pre, "ykrt_")):
                     code += size
                 elif not name.startswith("ykh_"):
                     lib += size

@@ -54,7 +54,7 @@ typedef struct {{
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
     {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
-    uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets;
+    uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -93,6 +93,14 @@ class CRegulator:
     def output(self):
         return self.t(self._output(self.s))
 
+    @property
+    def theta(self):
+        return np.frombuffer(self.ffi.buffer(self.s.theta), self.t).copy()
+
+    @property
+    def status(self):
+        return int(self.s.status)
+
     def update(self, y):
         self._update(self.s, float(y))
 
@@ -100,7 +108,7 @@ class CRegulator:
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
-                (s.status, s.n_invalid, s.n_saturated, s.n_resets))
+                (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -208,7 +216,7 @@ class Lockstep:
                 return False
         if not np.array_equal(rstat, cstat):
             j = int(np.argmax(rstat != cstat))
-            f = ("status", "n_invalid", "n_saturated", "n_resets")[j]
+            f = ("status", "n_invalid", "n_saturated", "n_resets", "hold")[j]
             self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
@@ -241,7 +249,10 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
         creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
         ref = Regulator(coeffs, precision)
         ls = Lockstep(creg, ref, rep, f"scenario {name}")
-        sim.run(design, sc, precision, on_sample=ls.step, regulator=ref)
+        if sc.faults:
+            sim.fault_run(design, sc, precision, on_sample=ls.step, regulator=ref)
+        else:
+            sim.run(design, sc, precision, on_sample=ls.step, regulator=ref)
         ls.finish()
         if progress:
             progress(rep)

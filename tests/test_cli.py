@@ -102,6 +102,15 @@ BAD = [
     (BASE.format(plant='example = "strut"\n[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0', extra=""), ["plant", "not both"]),
     (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [0.0, 1.0]\nsample_rate_hz = 1000.0", extra=""), ["plant.secondary", "den[0] must be non-zero"]),
     (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]", extra=""), ["plant.secondary", "no sampling period"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = 3"), ["scenarios.x.faults", "list of fault tables"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"smoke\", start_s = 1, duration_s = 1}]"), ["scenarios.x.faults[0].kind", "must be one of"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"nan\", duration_s = 1}]"), ["scenarios.x.faults[0].start_s", "missing"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"nan\", start_s = 1, duration_s = 1, when = 2}]"), ["scenarios.x.faults[0].when", "unknown key"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"nan\", start_s = 3, duration_s = 2}]"), ["scenarios.x.faults[0]", "after the scenario's end"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"stuck\", start_s = 1, duration_s = -1}]"), ["scenarios.x.faults[0].duration_s", "> 0"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"spike\", start_s = 1, duration_s = 1, period = 0}]"), ["scenarios.x.faults[0].period", ">= 1"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nplant_frequency_scale = 0.0"), ["scenarios.x.plant_frequency_scale", ">= 0.1"]),
+    (BASE.format(plant='example = "strut"', extra="[safety]\nresume_holdoff_s = -1.0"), ["safety.resume_holdoff_s", ">= 0"]),
 ]
 
 
@@ -168,3 +177,11 @@ def test_api_overrides_are_validated():
     with pytest.raises(YkgenError, match="youla.n_q"):
         D.load_design("strut", {"youla.n_q": 0})
     assert D.load_design("strut", {"youla.n_q": 8}).basis.n_q == 8
+
+
+def test_bad_input_corpus_is_documented_and_large_enough():
+    import re
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "robustness.md").read_text()
+    m = re.search(r"design files, (\d+) cases", doc)
+    assert m and int(m.group(1)) == len(BAD)
+    assert len(BAD) + 7 >= 40

@@ -101,19 +101,27 @@ def test_noise_free_run_converges_to_theta_star():
 
 def test_invalid_measurements_freeze_the_state(strut):
     """A NaN, an infinity or a spike beyond the limit: that sample the prepared command becomes
-    0, the status bit and counter are set, and no other state changes; valid samples then run
-    on (and stay finite)."""
+    0, the status bit and counter are set, the observer coasts (x <- A x + B u_applied, no
+    measurement update), the adaptation is paused for the holdoff, and no other state changes;
+    valid samples then run on (and stay finite)."""
+    from ykgen.design import linear_matrix
     c = D.coefficients(strut)
+    A = linear_matrix(c["observer"])
     ys = np.random.default_rng(8).standard_normal(400) * 0.05
     r = Regulator(c, "float32")
     for k, y in enumerate(ys):
         if k in (50, 120, 121, 200):
             before = r.state()
+            u_applied = float(r.output())
             r.update({50: np.nan, 120: np.inf, 121: -np.inf, 200: 1e3}[k])
             after = r.state()
             assert after["u"][0] == 0.0 and after["status"][0] & 0x2
+            assert after["status"][4] == strut.holdoff > 0
+            # the coasting observer: a time update in float64 agrees to float32 rounding
+            xh = A @ before["xh"].astype(np.float64) + np.asarray(c["obs_B"]) * u_applied
+            np.testing.assert_allclose(after["xh"], xh, rtol=1e-5, atol=1e-6)
             for key in before:
-                if key not in ("u", "status"):
+                if key not in ("u", "status", "xh"):
                     assert np.array_equal(bits(before[key]), bits(after[key])), key
         r.update(y)
     s = r.state()

@@ -1,0 +1,27 @@
+/*
+ * bsp.h: the board-support layer the application needs. Replace bsp_sim.c (the simulated
+ * SoC that `ykgen pil` emulates) with an implementation over your SoC's drivers; app.c
+ * stays as is.
+ *
+ * The converters exchange volts as float. A real SoC converts between its ADC/DAC codes
+ * and volts here, in the BSP, so the regulator sees the same numbers the design assumed.
+ */
+#ifndef BSP_H
+#define BSP_H
+
+#include <stdint.h>
+
+/* Called by the trap entry (bsp_sim.c) on each machine timer interrupt. */
+#define BSP_SAMPLE_IRQ_HANDLER app_sample_interrupt
+void BSP_SAMPLE_IRQ_HANDLER(void);
+
+void bsp_init(void);                       /* clocks, converters; no interrupt yet */
+void bsp_timer_start(uint32_t rate_hz);    /* mtimecmp and the machine timer interrupt */
+void bsp_timer_ack(void);                  /* move mtimecmp one period on */
+float bsp_adc_read(void);                  /* this sampling instant's measurement, volts */
+void bsp_dac_write(float volts);           /* the actuator command, volts */
+void bsp_wait_for_interrupt(void);         /* sleep until the next interrupt */
+void bsp_irq_disable(void);                /* mask interrupts (telemetry copies) */
+void bsp_irq_enable(void);
+
+#endif /* BSP_H */

@@ -1,0 +1,20 @@
+# RV32 with zig's clang (pip install ziglang):
+#   cmake -DCMAKE_TOOLCHAIN_FILE=cmake/toolchain-zig.cmake [-DYK_ARCH=rv32imac]
+set(CMAKE_SYSTEM_NAME Generic)
+set(CMAKE_SYSTEM_PROCESSOR riscv32)
+set(CMAKE_C_COMPILER ${CMAKE_CURRENT_LIST_DIR}/zig-cc)
+set(CMAKE_ASM_COMPILER ${CMAKE_CURRENT_LIST_DIR}/zig-cc)
+set(CMAKE_AR ${CMAKE_CURRENT_LIST_DIR}/zig-ar CACHE FILEPATH "")
+set(CMAKE_RANLIB ${CMAKE_CURRENT_LIST_DIR}/zig-ranlib CACHE FILEPATH "")
+set(YK_ARCH rv32imf CACHE STRING "rv32imf (F unit) or rv32imac (float32 in software)")
+if(YK_ARCH STREQUAL "rv32imf")
+  set(_yk_arch "-target riscv32-freestanding -mcpu=generic_rv32+m+f -mabi=ilp32f")
+elseif(YK_ARCH STREQUAL "rv32imac")
+  set(_yk_arch "-target riscv32-freestanding -mcpu=generic_rv32+m+a+c -mabi=ilp32")
+else()
+  message(FATAL_ERROR "YK_ARCH must be rv32imf or rv32imac, not '${YK_ARCH}'")
+endif()
+set(CMAKE_C_FLAGS_INIT "${_yk_arch}")
+set(CMAKE_ASM_FLAGS_INIT "${_yk_arch}")
+# a test program cannot link without the firmware's linker script
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
