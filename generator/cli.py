@@ -254,6 +254,17 @@ def cmd_size(args):
     return 1 if over else 0
 
 
+def cmd_report(args):
+    from .design import load_design
+    from . import report
+    if args.segment_seconds is not None and args.segment_seconds <= 0:
+        raise YkgenError(f"--segment-seconds must be positive, got {args.segment_seconds:g}")
+    d = load_design(args.design, _overrides(args))
+    doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet)
+    print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")
+    return 0
+
+
 def cmd_pil(args):
     from .design import load_design
     from . import pil
@@ -300,6 +311,13 @@ def build_parser():
     v.add_argument("--random-samples", type=int, default=2000)
     v.add_argument("--json", help="also write the report as JSON to this file")
     v.set_defaults(func=cmd_verify)
+    rp = sub.add_parser("report", help="the design report: HTML and Markdown with the paper's figures")
+    rp.add_argument("design", nargs="?", default="strut")
+    rp.add_argument("-o", "--output", required=True, help="output directory (replaced atomically)")
+    rp.add_argument("--segment-seconds", type=float, help="cut every scenario segment to this length (a quick look)")
+    rp.add_argument("--precision", choices=("float32", "float64"))
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.set_defaults(func=cmd_report)
     z = sub.add_parser("size", help="cross-compile, emulate and size the regulator on target cores")
     z.add_argument("design", nargs="?", default="strut")
     z.add_argument("--target", action="append", help="target profile (repeatable; see --list-targets)")

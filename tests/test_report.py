@@ -1,0 +1,135 @@
+"""The design report: it builds for both built-in plants and for a user plant from a .mat
+file; every figure is a valid PNG; the HTML references only files that exist; Table 1 shows
+the simulation's own figures; the H-infinity baseline is there (slycot is a test dependency)."""
+import json
+import re
+import struct
+import zlib
+
+import numpy as np
+import pytest
+import scipy.io
+
+from ykgen import design as D, report as R, simulate as S
+
+SEG = 1.5  # seconds a segment: the report's content, not its steady-state figures, is tested
+
+
+def _check_png(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", path
+    length, kind = struct.unpack(">I4s", data[8:16])
+    assert kind == b"IHDR" and length == 13
+    w, h = struct.unpack(">II", data[16:24])
+    assert w > 100 and h > 100
+    crc = struct.unpack(">I", data[29:33])[0]
+    assert crc == zlib.crc32(data[12:29]) & 0xFFFFFFFF   # the IHDR chunk is intact
+    assert b"IEND" in data[-12:]
+
+
+def _check_report(out, doc):
+    html = (out / "report.html").read_text()
+    md = (out / "report.md").read_text()
+    refs = re.findall(r'src="([^"]+)"', html)
+    assert refs and set(refs) == set(doc["figures"])
+    for r in refs:
+        assert (out / r).is_file(), r
+        _check_png(out / r)
+    assert set(re.findall(r"\]\(([^)]+)\)", md)) == set(refs)
+    assert not re.search(r'(href|src)="(https?:|/)', html)   # self-contained: nothing outside
+    return html
+
+
+@pytest.fixture(scope="module")
+def strut_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "strut"
+    d = D.load_design("strut")
+    return d, out, R.build(d, out, segment_s=SEG, progress=False)
+
+
+def test_strut_report_files_and_sections(strut_report):
+    d, out, doc = strut_report
+    html = _check_report(out, doc)
+    for title in ("The plant", "The central controller", "Scenario case1", "Scenario case2", "The Q basis",
+                  "float32 against float64", "H-infinity baseline"):
+        assert title in html, title
+    assert set(doc["bases"]) == {"delay", "spaced_delay", "laguerre"}
+    assert json.loads((out / "report.json").read_text())["design"] == "strut"
+
+
+def test_table1_equals_the_simulation_metrics(strut_report):
+    """The same run outside the report gives the same figures, and the page prints them."""
+    d, out, doc = strut_report
+    html = (out / "report.html").read_text()
+    for name in ("case1", "case2"):
+        sc = R._shorten(S.scenario(d, name), SEG)
+        m = S.run(d, sc).metrics
+        for a, b in zip(m["segments"], doc["scenarios"][name]["segments"]):
+            assert a["attenuation_db"] == b["attenuation_db"] and a["sigma_on"] == b["sigma_on"]
+            assert f"<td>{a['attenuation_db']:.2f}</td>" in html
+            assert f"<td>{a['sigma_on']:.4f}</td>" in html
+    assert "<td>0.0077 / 0.1000 / -22.27</td>" in html   # the paper's own figures beside ours
+
+
+def test_hinf_baseline_is_a_stabilizing_design(strut_report):
+    d, out, doc = strut_report
+    h = doc["hinf"]
+    assert h is not None and h["gamma"] > 0
+    K, gamma, order, full = R.hinf_baseline(d)
+    # the closed loop of the delayed plant and the controller is stable
+    G, n = d.G, d.G.n
+    Ad = np.zeros((n + 1, n + 1))
+    Ad[:n, :n], Ad[:n, n] = G.A, G.B
+    Bd, Cd = np.zeros(n + 1), np.concatenate([G.C, [0.0]])
+    Bd[n] = 1.0
+    Ak, Bk, Ck = np.asarray(K.A), np.asarray(K.B).ravel(), np.asarray(K.C).ravel()
+    Dk = float(np.asarray(K.D).ravel()[0])
+    m = Ak.shape[0]
+    A = np.zeros((n + 1 + m, n + 1 + m))
+    A[:n + 1, :n + 1] = Ad - Dk * np.outer(Bd, Cd)
+    A[:n + 1, n + 1:] = np.outer(Bd, Ck)
+    A[n + 1:, :n + 1] = -np.outer(Bk, Cd)
+    A[n + 1:, n + 1:] = Ak
+    assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
+    assert np.all(np.isfinite([s["sigma_on"] for s in h["metrics"]["segments"]]))
+
+
+def test_paper_weights_are_stable_and_match_the_printed_denominator():
+    we, wu, den = R.paper_weights()
+    assert np.max(np.abs(np.roots(den))) < 1.0
+    assert np.max(np.abs(np.roots(R.W_DEN_PRINTED))) > 1.0          # why the printed one is not used
+    np.testing.assert_allclose(den, R.W_DEN_PRINTED, atol=5e-3)
+
+
+def test_d2c_tustin_keeps_the_frequency_response():
+    d = D.load_design("gipsa")
+    Gc = R.d2c_tustin(d.G.to_control())
+    f = np.array([5.0, 50.0, 90.0, 300.0])
+    T = d.G.dt
+    z = np.exp(2j * np.pi * f * T)
+    s = (2 / T) * (z - 1) / (z + 1)
+    got = np.array([complex(np.squeeze(Gc(si))) for si in s])
+    np.testing.assert_allclose(got, d.G.freqresp(f), rtol=1e-7)
+
+
+def test_gipsa_and_mat_plant_reports(tmp_path):
+    d = D.load_design("gipsa")
+    doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("laguerre",))
+    _check_report(tmp_path / "gipsa", doc)
+    # a user plant from a MATLAB file: the strut's model saved as (A, B, C, D, Ts)
+    s = D.load_design("strut")
+    G = s.G
+    scipy.io.savemat(tmp_path / "p.mat", {"A": G.A, "B": G.B.reshape(-1, 1), "C": G.C.reshape(1, -1), "D": 0.0,
+                                          "Ts": G.dt})
+    (tmp_path / "u.toml").write_text('name = "matplant"\n[plant.secondary]\nfile = "p.mat"\n')
+    du = D.load_design(str(tmp_path / "u.toml"))
+    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("laguerre",))
+    _check_report(tmp_path / "user", doc)
+    assert doc["plant_info"]["order"] == G.n
+
+
+def test_report_cli_bad_output(tmp_path):
+    from ykgen.cli import main
+    assert main(["report", "strut", "-o", str(tmp_path / "no" / "such" / "r")]) == 2
+    assert main(["report", "strut", "-o", str(tmp_path / "r"), "--segment-seconds", "-1"]) == 2
+    assert not (tmp_path / "r").exists()
