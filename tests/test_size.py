@@ -59,18 +59,26 @@ void ykh_output(void) {}
     assert cycles == 4 * 1 + 1 + 2  # four ALU ops, one branch, taken (back to the caller)
 
 
-def _size_cli(*args):
+def _size_cli(*args, compare=False):
     return subprocess.run([sys.executable, "-m", "ykgen.cli", "size", "strut", "--target", "cortex-m4f",
-                           "--seconds", "0.02", *args], capture_output=True, text=True)
+                           "--seconds", "0.02", *args, *([] if compare else ["--no-compare"])],
+                          capture_output=True, text=True)
 
 
 def test_budgets_fail_when_over_and_pass_when_under(tmp_path):
     p = _size_cli("--budget-flash", "100")
     assert p.returncode == 1 and "over budget" in p.stdout
-    p = _size_cli("--budget-flash", "1e6", "--budget-ram", "1e6", "--budget-cycles", "1e9", "--json", str(tmp_path / "s.json"))
+    p = _size_cli("--budget-flash", "1e6", "--budget-ram", "1e6", "--budget-cycles", "1e9", "--json", str(tmp_path / "s.json"),
+                  compare=True)
     assert p.returncode == 0, p.stdout + p.stderr
     doc = json.loads((tmp_path / "s.json").read_text())
     assert doc["ok"] and doc["targets"][0]["bit_exact"]
+    # the dense realization of the same design, beside the modal one, with the ratio
+    dense = doc["dense_comparison"]
+    assert dense["target"] == "cortex-m4f, dense" and dense["bit_exact"]
+    ratio = dense["instructions"]["max"] / doc["targets"][0]["instructions"]["max"]
+    assert ratio > 1.2 and f"{ratio:.2f} x fewer instructions" in p.stdout
+    assert "| cortex-m4f, dense (float32) |" in p.stdout
     p = _size_cli("--budget-cycles", "10")
     assert p.returncode == 1
     p = _size_cli("--budget-ram", "10")
