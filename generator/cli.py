@@ -216,18 +216,16 @@ def cmd_size(args):
     if args.clock_hz <= 0:
         raise YkgenError(f"--clock-hz must be positive, got {args.clock_hz:g}")
     d = load_design(args.design, _design_overrides(args))
-    rows = []
-    for t in targets:
-        rows.append(sizing.size_target(d, t, args.clock_hz, args.scenario, args.seconds, args.toolchain,
-                                       args.fraction))
-    compare = None
+    jobs = [(d, t) for t in targets]
     if d.realization == "modal" and not args.no_compare:
         # the same design in the dense realization, on the first target, for comparison
         ov = dict(_design_overrides(args))
         ov["realization.kind"] = "dense"
-        dd = load_design(args.design, ov)
-        compare = sizing.size_target(dd, targets[0], args.clock_hz, args.scenario, args.seconds, args.toolchain,
-                                     args.fraction)
+        jobs.append((load_design(args.design, ov), targets[0]))
+    rows = sizing.size_many(jobs, args.clock_hz, args.scenario, args.seconds, args.toolchain, args.fraction)
+    compare = None
+    if len(rows) > len(targets):
+        compare = rows.pop()
         compare["target"] = f"{targets[0]}, dense"
     print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {args.clock_hz / 1e6:g} MHz, "
           f"{rows[0]['samples']} samples of scenario {args.scenario}; cycles are estimates from each core's "

@@ -18,6 +18,10 @@ class YkgenError(Exception):
             where.append(f"key '{self.key}'")
         return (": ".join([", ".join(where), self.problem]) if where else self.problem)
 
+    def __reduce__(self):
+        # rebuilt whole when it crosses a process boundary (the parallel sizing jobs)
+        return (YkgenError, (self.problem, self.file, self.key))
+
     def located(self, file=None, key=None):
         """The same error with a file and key filled in where they were still unknown."""
         return YkgenError(self.problem, self.file or file, self.key or key)

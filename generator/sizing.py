@@ -116,6 +116,24 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
     }
 
 
+def _size_job(args):
+    return size_target(*args)
+
+
+def size_many(jobs, clock_hz, scenario, seconds, toolchain, fraction):
+    """size_target for each (design, target), in parallel processes when the machine has more
+    than one core (each job compiles, emulates and runs the reference on its own); the rows come
+    back in the order of ``jobs``, and the first error is raised as it would be in sequence."""
+    import os
+    args = [(d, t, clock_hz, scenario, seconds, toolchain, fraction) for d, t in jobs]
+    workers = min(len(args), os.cpu_count() or 1)
+    if workers <= 1:
+        return [_size_job(a) for a in args]
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_size_job, args))
+
+
 def markdown(rows):
     lines = ["| target | flash (code + coeff + lib) | RAM | stack static / measured | instr/sample min / median / max "
              "(update + output) | est. cycles max | % of period | flops | instr/flop | largest n | bit-exact |",
