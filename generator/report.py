@@ -339,7 +339,7 @@ def _table1(name, metrics):
                    "max amplification (dB)", "response (s)", "the paper: on / off / dB"], rows)
 
 
-def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre")):
+def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre"), hinf=True):
     """Write report.html, report.md, report.json and the PNG figures into ``outdir``
     (atomically: a temporary directory beside it, then a rename). ``segment_s`` shortens every
     scenario segment (quick reports and tests)."""
@@ -353,7 +353,7 @@ def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced
     prog = Progress(progress)
     tmp = Path(tempfile.mkdtemp(prefix=".ykgen-report-", dir=parent))
     try:
-        doc = _build(d, tmp, segment_s, prog, bases)
+        doc = _build(d, tmp, segment_s, prog, bases, hinf)
         if outdir.exists():
             shutil.rmtree(outdir)
         os.replace(tmp, outdir)
@@ -363,7 +363,7 @@ def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced
     return doc
 
 
-def _build(d, out, segment_s, prog, bases):
+def _build(d, out, segment_s, prog, bases, hinf):
     sections = []   # (title, [items]); an item is ("p", text) | ("img", file, caption) | ("table", t)
     doc = {"design": d.name, "plant": d.plant.name, "sample_rate_hz": d.plant.fs, "precision": d.precision,
            "scenarios": {}, "bases": {}, "precisions": {}, "hinf": None, "figures": []}
@@ -469,8 +469,10 @@ def _build(d, out, segment_s, prog, bases):
                           "max amplification"], rows))]))
 
     # the H-infinity baseline
-    items = []
+    items = [("p", "Left out on request.")]
     try:
+        if not hinf:
+            raise LookupError
         import warnings
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -492,6 +494,8 @@ def _build(d, out, segment_s, prog, bases):
                                f"{ad['min_tone_suppression_db']:.1f}", f"{ad['max_amplification_db']:.1f}"]])),
             img("hinf_time.png", "Residual with the H-infinity controller (the paper's Fig. 10)"),
             img("hinf_psd.png", "PSD with the H-infinity controller (Fig. 11)")]
+    except LookupError:
+        pass
     except ImportError:
         items = [("p", "slycot is not installed (pip install slycot), so the H-infinity baseline is left out.")]
     sections.append(("The H-infinity baseline (the paper's Section 4.2)", items))

@@ -114,11 +114,20 @@ BAD = [
 ]
 
 
+def run_here(capsys, *args):
+    """The command line in this process (a user's mistake must come back as exit 2 with a
+    message, never as an exception, so one escaping fails the test); faster than a subprocess
+    for the corpus, which test_corpus_case_in_a_real_process checks is equivalent."""
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
 @pytest.mark.parametrize("text,frags", BAD)
-def test_bad_design_files(tmp_path, text, frags):
+def test_bad_design_files(tmp_path, capsys, text, frags):
     p = _write(tmp_path, text)
     out = tmp_path / "out.json"
-    code, stdout, err = run("simulate", p, "--json", out)
+    code, stdout, err = run_here(capsys, "simulate", p, "--json", out)
     assert code == 2, (stdout, err)
     assert "Traceback" not in err
     assert str(p) in err
@@ -128,7 +137,13 @@ def test_bad_design_files(tmp_path, text, frags):
     assert [x.name for x in tmp_path.iterdir()] == ["d.toml"]
 
 
-def test_model_file_errors(tmp_path):
+def test_corpus_case_in_a_real_process(tmp_path):
+    p = _write(tmp_path, BAD[0][0])
+    code, _, err = run("simulate", p)
+    assert code == 2 and "Traceback" not in err and all(f in err for f in BAD[0][1])
+
+
+def test_model_file_errors(tmp_path, capsys):
     # not stabilizable: an unstable mode the command does not reach
     _npz(tmp_path, "ns.npz", A=np.diag([1.2, 0.5]), B=np.array([[0.0], [1.0]]), C=np.array([[1.0, 1.0]]), D=0.0, dt=1e-3)
     # not detectable: an unstable mode the measurement does not see
@@ -144,7 +159,7 @@ def test_model_file_errors(tmp_path):
     }
     for fname, msg in cases.items():
         p = _write(tmp_path, BASE.format(plant=f'[plant.secondary]\nfile = "{fname}"', extra=""))
-        code, _, err = run("design", p)
+        code, _, err = run_here(capsys, "design", p)
         assert code == 2 and msg in err and "Traceback" not in err and str(p) in err, (fname, err)
 
 

@@ -123,9 +123,9 @@ def test_gipsa_and_mat_plant_reports(tmp_path):
                                           "Ts": G.dt})
     (tmp_path / "u.toml").write_text('name = "matplant"\n[plant.secondary]\nfile = "p.mat"\n')
     du = D.load_design(str(tmp_path / "u.toml"))
-    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("laguerre",))
+    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("laguerre",), hinf=False)
     _check_report(tmp_path / "user", doc)
-    assert doc["plant_info"]["order"] == G.n
+    assert doc["plant_info"]["order"] == G.n and doc["hinf"] is None
 
 
 def test_report_cli_bad_output(tmp_path):
@@ -133,3 +133,12 @@ def test_report_cli_bad_output(tmp_path):
     assert main(["report", "strut", "-o", str(tmp_path / "no" / "such" / "r")]) == 2
     assert main(["report", "strut", "-o", str(tmp_path / "r"), "--segment-seconds", "-1"]) == 2
     assert not (tmp_path / "r").exists()
+
+
+def test_without_slycot_the_section_says_so(tmp_path, monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "slycot", None)   # import slycot now raises ImportError
+    d = D.load_design("strut")
+    doc = R.build(d, tmp_path / "r", segment_s=0.6, progress=False, bases=("laguerre",))
+    html = _check_report(tmp_path / "r", doc)
+    assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html
