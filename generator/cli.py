@@ -295,7 +295,7 @@ def build_parser():
             s.add_argument("--json", help="also write the metrics as JSON to this file")
     g = sub.add_parser("generate", help="emit the C99 regulator")
     g.add_argument("design", nargs="?", default="strut")
-    g.add_argument("-o", "--output", required=True, help="output directory (replaced atomically)")
+    g.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an earlier report's")
     g.add_argument("--prefix", help="the C prefix (default: the design's name)")
     g.add_argument("--precision", choices=("float32", "float64"))
     g.set_defaults(func=cmd_generate)

@@ -196,7 +196,7 @@ def validate(raw, file=None):
             if not isinstance(segs, list) or not segs:
                 raise YkgenError("must be a non-empty list of tone lists, e.g. [[60, 65], [40, 55]]", file, f"{key}.segments")
             for seg in segs:
-                _numlist(0, positive=True)(seg, f"{key}.segments")
+                _numlist(1, positive=True)(seg, f"{key}.segments")
             for k in ("duration_s", "settle_s"):
                 if k in s:
                     _num(0, lo_open=True)(s[k], f"{key}.{k}")

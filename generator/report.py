@@ -75,14 +75,23 @@ def _shorten(sc, segment_s):
     if segment_s is None or segment_s >= sc.segment_s:
         return sc
     s = copy.copy(sc)
+    k = float(segment_s) / sc.segment_s
     s.segment_s = float(segment_s)
     s.settle_s = min(sc.settle_s, 0.5 * segment_s)
+    # the faults move and shrink with the segments, so none falls off the shortened run
+    import dataclasses
+    s.faults = [dataclasses.replace(f, start_s=f.start_s * k, duration_s=f.duration_s * k) for f in sc.faults]
     return s
 
 
 def _run(d, sc, precision, progress, label, regulator=None):
     n = int(round(sc.duration_s * d.plant.fs))
-    return sim.run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator)
+    if sc.faults:
+        r = sim.fault_run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator)
+    else:
+        r = sim.run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator)
+    r.metrics["precision"] = precision
+    return r
 
 
 # -- the H-infinity baseline -------------------------------------------------------------------
@@ -344,23 +353,45 @@ def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced
     (atomically: a temporary directory beside it, then a rename). ``segment_s`` shortens every
     scenario segment (quick reports and tests)."""
     d = design
-    outdir = Path(outdir)
-    parent = outdir.resolve().parent
-    if not parent.is_dir():
-        raise YkgenError(f"cannot write the report: '{parent}' does not exist")
-    if outdir.exists() and not outdir.is_dir():
-        raise YkgenError(f"cannot write the report: '{outdir}' exists and is not a directory")
+    out = Path(outdir)
+    if out.exists() and not out.is_dir():
+        raise YkgenError(f"cannot write the report to '{out}': it exists and is not a directory")
+    if out.exists() and any(out.iterdir()) and not (out / "report.json").exists():
+        # never delete a user's directory: only an empty one or an earlier report is replaced
+        raise YkgenError(f"cannot write the report to '{out}': it is a directory that holds no earlier "
+                         "report (report.json); give a new or empty directory")
+    if Path.cwd().resolve().is_relative_to(out.resolve()):
+        raise YkgenError(f"cannot write the report to '{out}': it is the current directory or holds it")
+    parent = out.parent if str(out.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+        os.chmod(tmp, 0o777 & ~_umask())
+    except OSError as e:
+        raise YkgenError(f"cannot write the report to '{out}': {e.strerror}") from None
     prog = Progress(progress)
-    tmp = Path(tempfile.mkdtemp(prefix=".ykgen-report-", dir=parent))
     try:
         doc = _build(d, tmp, segment_s, prog, bases, hinf)
-        if outdir.exists():
-            shutil.rmtree(outdir)
-        os.replace(tmp, outdir)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
+            os.rename(out, old / "x")
+            os.rename(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, out)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise YkgenError(f"cannot write the report to '{out}': {e.strerror}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return doc
+
+
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
 
 
 def _build(d, out, segment_s, prog, bases, hinf):
@@ -478,6 +509,7 @@ def _build(d, out, segment_s, prog, bases, hinf):
             warnings.simplefilter("ignore")
             K, gamma, order, full = hinf_baseline(d)
         sc = _shorten(sim.scenario(d, base_name), segment_s)
+        sc.faults = []
         rh = _run(d, sc, "float64", prog, f"{base_name}, H-infinity", regulator=LTIRegulator(K, d.basis.n_q))
         hs, ad = rh.metrics["segments"][0], first.metrics["segments"][0]
         doc["hinf"] = {"gamma": gamma, "model_order": order, "full_order": full, "metrics": rh.metrics}
@@ -498,6 +530,10 @@ def _build(d, out, segment_s, prog, bases, hinf):
         pass
     except ImportError:
         items = [("p", "slycot is not installed (pip install slycot), so the H-infinity baseline is left out.")]
+    except Exception as e:  # noqa: BLE001  (a plant the paper's weights do not fit: say so, keep the rest)
+        msg = e.problem if isinstance(e, YkgenError) else f"{e.__class__.__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
+        items = [("p", f"The H-infinity synthesis failed for this plant ({msg}).")]
+        doc["hinf"] = {"error": msg}
     sections.append(("The H-infinity baseline (the paper's Section 4.2)", items))
 
     _write_pages(d, out, sections)

@@ -12,9 +12,9 @@ Metric definitions (docs/simulation.md):
 - largest amplification: max over bins above 2 Hz of 10 lg(P_on / P_off);
 - response time after a change: the time from the change until the residual's RMS over a
   centred 50 ms window falls to and stays below 2 x the segment's steady-state sigma_on;
-- recovery after a fault: the time from the fault's end until the residual's RMS over a
-  centred 500 ms window falls to and stays within 1 dB of the same RMS of the fault-free twin
-  run (same disturbance and noise sequences, no fault).
+- recovery after a fault: the time t from the fault's end such that, for every 500 ms window
+  starting t or later after it, the residual's RMS is no more than 1 dB above the fault-free
+  twin run's RMS over the same window (same disturbance and noise sequences, no fault).
 """
 from dataclasses import dataclass, field
 
@@ -137,6 +137,9 @@ def scenario(design, name):
         segs, dur, faults, scale, desc = FAULTS[name]
         seg_s = dur / len(segs)
         amp, noise, settle = s["tone_amplitude"], s["noise_std"], min(2.0, seg_s / 2)
+        # the built-in spike comes every 25 ms whatever the sample rate
+        faults = [Fault(f.kind, f.start_s, f.duration_s, f.value, max(1, round(0.025 * design.plant.fs)))
+                  if f.kind == "spike" else f for f in faults]
         twins = len(segs) > 1
     else:
         raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design, True))}")
@@ -223,6 +226,9 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
     windows = [(f, int(round(f.start_s * fs)), int(round(f.end_s * fs))) for f in sc.faults]
     for f, a, b in windows:
         if f.kind == "burst":
+            if not f.value:
+                raise YkgenError(f"scenario '{sc.name}': a burst with no factor is sized from a fault-free run; "
+                                 "run it with fault_run (ykgen simulate does)")
             wd[a:b] *= f.value
         elif f.kind == "silence":
             wd[a:b] = 0.0
@@ -327,10 +333,18 @@ def _moving_rms(x, win):
     return np.sqrt(np.convolve(np.asarray(x) ** 2, np.ones(win) / win, mode="same"))
 
 
+def _forward_rms(x, win):
+    """RMS over [k, k + win) for each k (shorter windows at the end)."""
+    c = np.concatenate([[0.0], np.cumsum(np.asarray(x, float) ** 2)])
+    k = np.arange(len(x))
+    hi = np.minimum(k + win, len(x))
+    return np.sqrt((c[hi] - c[k]) / np.maximum(hi - k, 1))
+
+
 def _settle_time(rms, limit, a, b, win):
-    """Seconds-in-samples from a until rms stays at or below limit up to b (windows wholly
-    inside [a, b))."""
-    stop = max(a + 1, b - win // 2)
+    """Samples from a until rms (a forward-window RMS) stays at or below limit for every
+    window that lies wholly inside [a, b)."""
+    stop = max(a + 1, b - win + 1)
     lim = limit[a:stop] if np.ndim(limit) else limit
     above = np.nonzero(rms[a:stop] > lim)[0]
     return 0 if len(above) == 0 else int(above[-1] + 1)
@@ -342,8 +356,8 @@ RECOVERY_DB = 1.0
 
 def fault_run(design, sc, precision=None, regulator=None, on_sample=None, make_regulator=None):
     """Run a scenario with its faults and its fault-free twin; the Run's metrics gain
-    ``recovery``: per fault, the seconds from its end until the residual's centred 500 ms RMS
-    is within 1 dB of the twin's and stays there (to the next fault or the scenario's end),
+    ``recovery``: per fault, the seconds from its end until the residual's RMS over every
+    later 500 ms window is no more than 1 dB above the twin's (to the next fault or the scenario's end),
     and, per segment, ``recovery_1db_s``: the seconds from the segment's start until that RMS
     is within 1 dB of the segment's own steady-state sigma_on.
     ``make_regulator()``, if given, makes the fresh regulator of each run (e.g. the compiled C,
@@ -357,19 +371,18 @@ def fault_run(design, sc, precision=None, regulator=None, on_sample=None, make_r
         twin_sc.faults = []
         twin = run(design, twin_sc, precision, regulator=fresh())
         # A burst with no factor given needs twice the command limit: the factor from the
-        # largest command of the fault-free run before the burst.
+        # largest command of the fault-free run (after its first half second, the start-up).
         faults = []
+        u_ref = float(np.max(np.abs(twin.u[min(len(twin.u) - 1, int(0.5 * fs)):])))
         for f in sc.faults:
             if f.kind == "burst" and not f.value:
-                a = int(round(f.start_s * fs))
-                f = Fault(f.kind, f.start_s, f.duration_s,
-                          2.0 * design.saturation / max(1e-12, float(np.max(np.abs(twin.u[a // 2:a])))), f.period)
+                f = Fault(f.kind, f.start_s, f.duration_s, 2.0 * design.saturation / max(u_ref, 1e-12), f.period)
             faults.append(f)
         sc = copy.copy(sc)
         sc.faults = faults
     r = run(design, sc, precision, on_sample=on_sample, regulator=regulator if regulator is not None else fresh())
     win = int(round(RECOVERY_WINDOW_S * fs))
-    rms = _moving_rms(r.e, win)
+    rms = _forward_rms(r.e, win)
     k = 10 ** (RECOVERY_DB / 20)
     n_seg = int(round(sc.segment_s * fs))
     for i, seg in enumerate(r.metrics["segments"]):
@@ -380,12 +393,12 @@ def fault_run(design, sc, precision=None, regulator=None, on_sample=None, make_r
             tw = copy.copy(sc)
             tw.segments = [sc.segments[i]] * len(sc.segments)
             tw.faults, tw.twin_segments = [], False
-            tw_rms = _moving_rms(run(design, tw, precision, regulator=fresh()).e, win)
+            tw_rms = _forward_rms(run(design, tw, precision, regulator=fresh()).e, win)
             a = i * n_seg
             seg["recovery_s"] = _settle_time(rms, k * tw_rms, a, a + n_seg, win) / fs
     rec = []
     if twin is not None:
-        twin_rms = _moving_rms(twin.e, win)
+        twin_rms = _forward_rms(twin.e, win)
         starts = sorted(int(round(f.start_s * fs)) for f in sc.faults)
         for f in sc.faults:
             b = int(round(f.end_s * fs))

@@ -54,7 +54,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         sc = copy.copy(sc)
         sc.segments = sc.segments[:max(1, int(np.ceil(seconds / sc.segment_s)))]
         sc.segment_s = min(sc.segment_s, seconds)
-        run = sim.run(d, sc, p.precision, on_sample=ls.step, regulator=ref)
+        runner = sim.fault_run if sc.faults else sim.run
+        run = runner(d, sc, p.precision, on_sample=ls.step, regulator=ref)
         ls.finish()
         # sizes of the regulator alone, from the symbol table
         code = coeff = lib = 0

@@ -128,11 +128,35 @@ def test_gipsa_and_mat_plant_reports(tmp_path):
     assert doc["plant_info"]["order"] == G.n and doc["hinf"] is None
 
 
-def test_report_cli_bad_output(tmp_path):
+def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
+    """Exit 2 with a message, and nothing of the user's is touched: a file in the way, a
+    directory of other files, the current directory."""
     from ykgen.cli import main
-    assert main(["report", "strut", "-o", str(tmp_path / "no" / "such" / "r")]) == 2
+    (tmp_path / "f").write_text("x")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "data.txt").write_text("keep me")
+    assert main(["report", "strut", "-o", str(tmp_path / "f")]) == 2
+    assert main(["report", "strut", "-o", str(mine)]) == 2
+    assert "holds no earlier report" in capsys.readouterr().err
+    assert (mine / "data.txt").read_text() == "keep me"
+    monkeypatch.chdir(mine)
+    assert main(["report", "strut", "-o", "."]) == 2
+    assert (mine / "data.txt").read_text() == "keep me"
     assert main(["report", "strut", "-o", str(tmp_path / "r"), "--segment-seconds", "-1"]) == 2
     assert not (tmp_path / "r").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "mine"]   # no temporary left behind
+
+
+def test_an_earlier_report_is_replaced_and_the_parent_created(tmp_path):
+    d = D.load_design("strut")
+    out = tmp_path / "a" / "b" / "rep"
+    R.build(d, out, segment_s=0.5, progress=False, bases=("laguerre",), hinf=False)
+    (out / "stale.png").write_bytes(b"old")
+    doc = R.build(d, out, segment_s=0.5, progress=False, bases=("laguerre",), hinf=False)
+    assert not (out / "stale.png").exists() and (out / "report.json").exists()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["rep"]
+    assert doc["scenarios"]["case1"]["precision"] == d.precision
 
 
 def test_without_slycot_the_section_says_so(tmp_path, monkeypatch):
