@@ -237,6 +237,18 @@ def flop_count(c):
     return int(total)
 
 
+def swap_in(tmp, out, parent):
+    """Put the complete directory ``tmp`` at ``out``: an existing ``out`` is moved aside
+    first and removed only after the rename, so ``out`` is never half-written."""
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
+        os.rename(out, old / "x")
+        os.rename(tmp, out)
+        shutil.rmtree(old)
+    else:
+        os.rename(tmp, out)
+
+
 def generate(design, outdir, precision=None):
     """Render and write atomically: a temporary directory beside ``outdir``, then a rename.
     An existing ``outdir`` is replaced only once the new files are complete."""
@@ -258,13 +270,7 @@ def generate(design, outdir, precision=None):
     try:
         for fname, text in files.items():
             (tmp / fname).write_text(text)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
-            os.rename(out, old / "x")
-            os.rename(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.rename(tmp, out)
+        swap_in(tmp, out, parent)
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
         raise YkgenError(f"cannot write '{out}': {e.strerror}") from None

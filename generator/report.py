@@ -20,9 +20,7 @@ import numpy as np
 
 from . import simulate as sim
 from . import youla
-from .design import coefficients, load_design
 from .errors import YkgenError
-from .reference import Regulator
 
 #: The paper's Table 1 (sigma on, sigma off, 20 lg(On/Off)) per scenario segment.
 PAPER_TABLE1 = {
@@ -372,13 +370,8 @@ def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced
     prog = Progress(progress)
     try:
         doc = _build(d, tmp, segment_s, prog, bases, hinf)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
-            os.rename(out, old / "x")
-            os.rename(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.rename(tmp, out)
+        from .emit import swap_in
+        swap_in(tmp, out, parent)
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
         raise YkgenError(f"cannot write the report to '{out}': {e.strerror}") from None
@@ -406,7 +399,6 @@ def _build(d, out, segment_s, prog, bases, hinf):
     # the plant
     _fig_bode(d, out / "plant_bode.png")
     _fig_pz(d, out / "plant_pz.png")
-    co = coefficients(d)
     from .realization import modal_form
     m = modal_form(d.G.A, [d.G.B])
     cond = float(np.linalg.cond(m.T))
