@@ -197,7 +197,7 @@ def render(design, precision=None):
 
 def memory(ctx, arrays, consts):
     """Host-independent memory figures for the firmware README: the state struct (reals, then
-    four 32-bit words) and the coefficient data."""
+    eight 32-bit words) and the coefficient data."""
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
@@ -261,8 +261,6 @@ def generate(design, outdir, precision=None):
         parent.mkdir(parents=True, exist_ok=True)  # like mkdir -p: -o build/gen/strut just works
     except OSError as e:
         raise YkgenError(f"cannot write '{out}': cannot create '{parent}' ({e.strerror})") from None
-    if out.exists() and not out.is_dir():
-        raise YkgenError(f"cannot write '{out}': it exists and is not a directory")
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
     except OSError as e:

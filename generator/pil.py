@@ -618,7 +618,8 @@ def _bits(x):
 
 
 def _hex(b):
-    return f"0x{b:08x} ({float(np.uint32(b).view(np.float32)):.9g})"
+    from .verify import _hexbits
+    return _hexbits(np.uint32(b).view(np.float32))
 
 
 class FirmwareRegulator:
@@ -626,11 +627,9 @@ class FirmwareRegulator:
     regulator runs alongside, and each DAC value is compared with its command as bits."""
 
     def __init__(self, machine, ref, dims):
-        from .verify import LAYOUT
+        from .verify import LAYOUT, state_sizes
         self.m, self.ref = machine, ref
-        sizes = {"xh": dims["N"], "xv": dims["NT"], "xc": dims["NT"], "xf": dims["NF"], "bank_r": dims["NBANK"],
-                 "bank_v": dims["NBANK"], "psi": dims["NQ"], "theta": dims["NQ"], "D": dims["NQ"],
-                 "U": dims["NU"], "r": 1, "p_r": 1, "yq": 1, "u": 1}
+        sizes = state_sizes(dims)
         self.nq = dims["NQ"]
         self.theta_offset = 4 * sum(sizes[k] for k in LAYOUT[:LAYOUT.index("theta")])
         self.k = 0
@@ -688,19 +687,6 @@ class FirmwareRegulator:
                 self.telemetry_mismatch = {"sample": self.k, "snapshot_sample": int(sample)}
 
 
-def shortened(sc, seconds):
-    """The first ``seconds`` of a scenario (whole segments, the last one cut), as ykgen size
-    runs it; None or a longer time: the whole scenario."""
-    if seconds is None or seconds >= sc.duration_s:
-        return sc
-    if seconds <= 0:
-        raise YkgenError(f"--seconds must be positive, got {seconds:g}")
-    sc = copy.copy(sc)
-    sc.segments = sc.segments[:max(1, int(np.ceil(seconds / sc.segment_s)))]
-    sc.segment_s = min(sc.segment_s, seconds)
-    return sc
-
-
 def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", keep_trace=True, examples=None,
             elf=None):
     """Build the example for ``target``, run ``scenario`` with the firmware as the regulator;
@@ -715,7 +701,7 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
     from .verify import _dims
     b = board(target)
     p = profile(target)
-    sc = shortened(sim.scenario(design, scenario), seconds)
+    sc = sim.shortened(sim.scenario(design, scenario), seconds)
     example_dir(b, examples)
     d = design
     if d.precision != p.precision:

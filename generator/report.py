@@ -151,12 +151,11 @@ def hinf_baseline(d):
     # fails slycot's rank test on the imaginary axis; then the design model is reduced by
     # removing near pole-zero cancellations (minreal with a growing tolerance), as an engineer would for an H-infinity design.
     from slycot.exceptions import SlycotArithmeticError
-    order = Gc.nstates
     tols = iter([1e-6, 1e-5, 1e-4, 1e-3, 1e-2])
     tol = None
     while True:
         try:
-            Gr = Gc if order == Gc.nstates else control.minreal(Gc, tol=tol, verbose=False)
+            Gr = Gc if tol is None else control.minreal(Gc, tol=tol, verbose=False)
             K, _, gamma, _ = control.hinfsyn(control.augw(Gr, Wec, Wuc), 1, 1)
             break
         except (SlycotArithmeticError, ValueError, np.linalg.LinAlgError):
@@ -164,10 +163,8 @@ def hinf_baseline(d):
             if tol is None:
                 raise YkgenError("the H-infinity synthesis failed, also with near pole-zero cancellations "
                                  "removed from the model") from None
-            order = Gc.nstates - 1  # any value below the full order selects minreal
-    order = Gr.nstates
     Kd = control.sample_system(K, dt, method="tustin")
-    return Kd, float(gamma), int(order), int(Gc.nstates)
+    return Kd, float(gamma), int(Gr.nstates), int(Gc.nstates)
 
 
 # -- figures ------------------------------------------------------------------------------

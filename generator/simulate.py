@@ -107,6 +107,20 @@ def scenario_names(design, faults=False):
     return names + [n for n in FAULTS if n not in names] if faults else names
 
 
+def shortened(sc, seconds):
+    """The first ``seconds`` of a scenario (whole segments, the last one cut); None or a
+    longer time: the whole scenario."""
+    if seconds is None or seconds >= sc.duration_s:
+        return sc
+    if seconds <= 0:
+        raise YkgenError(f"--seconds must be positive, got {seconds:g}")
+    import copy
+    sc = copy.copy(sc)
+    sc.segments = sc.segments[:max(1, int(np.ceil(seconds / sc.segment_s)))]
+    sc.segment_s = min(sc.segment_s, seconds)
+    return sc
+
+
 def expand_names(design, names):
     """Scenario names with "faults" standing for every fault scenario."""
     out = []
@@ -252,15 +266,18 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
         e[k] = y
         if lsb_a:
             y = min(max(round(y / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
+        faulty = False
         for f, a, b in sensor:
             if a <= k < b:
+                faulty = True
                 if f.kind == "nan":
                     y = float("nan")
                 elif f.kind == "stuck":
                     y = held
                 elif (k - a) % f.period == 0:
                     y = f.value * adc_fs
-        held = y if not sensor or not any(a <= k < b for _, a, b in sensor) else held
+        if not faulty:
+            held = y
         reg.update(y)
         if on_sample is not None:
             on_sample(k, y, reg)
@@ -327,10 +344,6 @@ def metrics(r):
         "max_abs_u": float(np.max(np.abs(r.u))),
         "noise_std": sc.noise_std,
     }
-
-
-def _moving_rms(x, win):
-    return np.sqrt(np.convolve(np.asarray(x) ** 2, np.ones(win) / win, mode="same"))
 
 
 def _forward_rms(x, win):

@@ -50,10 +50,7 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         ref = Regulator(coefficients(d), p.precision)
         rep = Report(p.precision)
         ls = Lockstep(treg, ref, rep, f"scenario {scenario} on {target}")
-        sc = sim.scenario(d, scenario)
-        sc = copy.copy(sc)
-        sc.segments = sc.segments[:max(1, int(np.ceil(seconds / sc.segment_s)))]
-        sc.segment_s = min(sc.segment_s, seconds)
+        sc = sim.shortened(sim.scenario(d, scenario), seconds)
         runner = sim.fault_run if sc.faults else sim.run
         run = runner(d, sc, p.precision, on_sample=ls.step, regulator=ref)
         ls.finish()

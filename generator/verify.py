@@ -154,16 +154,20 @@ def _hexbits(x):
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u")
 
 
+def state_sizes(dm):
+    """Elements of each LAYOUT field, from the header's dimensions."""
+    return {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
+            "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
+            "r": 1, "p_r": 1, "yq": 1, "u": 1}
+
+
 class Lockstep:
     """Compares the C regulator with the reference after init and after every update: all
     real-typed state as one vector of bits, and the status word."""
 
     def __init__(self, creg, ref, report, run_name):
         self.c, self.ref, self.report, self.run = creg, ref, report, run_name
-        dm = creg.dm
-        sizes = {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
-                 "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
-                 "r": 1, "p_r": 1, "yq": 1, "u": 1}
+        sizes = state_sizes(creg.dm)
         self.sizes = sizes
         self.offsets = np.cumsum([0] + [sizes[k] for k in LAYOUT])
         self.m = int(self.offsets[-1])

@@ -94,7 +94,7 @@ def test_pil_case1_is_bit_exact_with_the_host_attenuation(target, strut, pil_run
     assert r["commands_identical"] == n and r["bit_exact"], r["mismatch"]
     assert r["telemetry_snapshots_checked"] >= 4 and r["telemetry_mismatch"] is None
     assert r["sample_rate_hz"] == strut.plant.fs
-    host = sim.run(strut, pil.shortened(sim.scenario(strut, "case1"), SECONDS), "float32").metrics
+    host = sim.run(strut, sim.shortened(sim.scenario(strut, "case1"), SECONDS), "float32").metrics
     seg_pil, seg_host = r["metrics"]["segments"][0], host["segments"][0]
     assert _f64_bits(seg_pil["attenuation_db"]) == _f64_bits(seg_host["attenuation_db"])
     assert seg_pil["attenuation_db"] < -10.0   # it does regulate
