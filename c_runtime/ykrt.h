@@ -142,6 +142,47 @@ static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
 
 #endif /* YKRT_LAGUERRE */
 
+#ifdef YKRT_KAUTZ
+/*
+ * Two-parameter Kautz bank, output: nq/2 second-order sections in cascade. Section k, with
+ * w1 = w(k-1), w2 = w(k-2) of that section and s its input (r for the first):
+ *   w = (s - a1*w1) + c*w2             the pole pair, a1 = b(c - 1)
+ *   psi_2k = g0*(w - b*w1),  psi_2k+1 = g1*w1
+ *   s = (mc*w + a1*w1) + w2            the all-pass output, mc = -c, into section k + 1.
+ * state = [w1_0, w2_0, .., w1_K-1, w2_K-1, w_0 .. w_K-1]: the newest w of each section is kept
+ * there until the advance.
+ */
+static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_real mc,
+                           ykrt_real g0, ykrt_real g1, ykrt_real *state, ykrt_real r, ykrt_real *psi)
+{
+    const int nk = nq / 2;
+    ykrt_real s = r;
+    int k;
+    for (k = 0; k < nk; ++k) {
+        const ykrt_real w1 = state[2 * k];
+        const ykrt_real w2 = state[2 * k + 1];
+        ykrt_real w = s - a1 * w1;
+        w = w + c * w2;
+        state[2 * nk + k] = w;
+        psi[2 * k] = g0 * (w - b * w1);
+        psi[2 * k + 1] = g1 * w1;
+        s = mc * w + a1 * w1;
+        s = s + w2;
+    }
+}
+
+/* Kautz bank, advance: w2 = w1, w1 = w in every section. */
+static void ykrt_kautz_adv(int nq, ykrt_real *state)
+{
+    const int nk = nq / 2;
+    int k;
+    for (k = 0; k < nk; ++k) {
+        state[2 * k + 1] = state[2 * k];
+        state[2 * k] = state[2 * nk + k];
+    }
+}
+#endif /* YKRT_KAUTZ */
+
 #ifdef YKRT_DELAY
 /*
  * Delay bank (taps every `spacing` samples) on a circular buffer of len = (nq-1)*spacing

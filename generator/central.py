@@ -82,7 +82,7 @@ def check_plant(ss, file=None):
 
 
 def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weight=1.0,
-                   band_snr=100.0, input_noise_snr=1.0):
+                   band_snr=100.0, input_noise_snr=1.0, observer_time_constant_s=None):
     """LQG central controller.
 
     LQR: minimise sum e^2 + rho u^2 on the augmented model, e = C~ x~, with
@@ -124,7 +124,12 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # form itself for exact symmetry, which rounding can break.
         W = Gn @ Qn @ Gn.T
         W = 0.5 * (W + W.T)
-        Lp, _, _ = control.dlqe(Atil, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]), method="scipy")
+        # A prescribed degree of stability: the Kalman gain of the model scaled by 1/alpha puts
+        # every observer pole inside |z| = alpha, so that no observer transient outlives the
+        # time constant, however weakly the mode shows in the measurement.
+        alpha = 1.0 if observer_time_constant_s is None else float(np.exp(-dt / observer_time_constant_s))
+        Ls, _, _ = control.dlqe(Atil / alpha, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]), method="scipy")
+        Lp = alpha * np.asarray(Ls)
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
                          "may be too close to the unit circle") from None

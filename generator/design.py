@@ -42,6 +42,9 @@ class Design:
     measurement_limit: float = float("inf")
     theta_limit: float = float("inf")
     holdoff: int = 0
+    reg_rows: np.ndarray = None    # fictitious regressors, one per row (docs/design.md)
+    reg_targets: np.ndarray = None
+    reg_period: int = 0            # one fictitious measurement every reg_period updates; 0 = none
 
     @property
     def G(self):
@@ -119,7 +122,8 @@ def build(cfg, base=".", file=None, plant=None):
                          "central.reference_frequency_hz")
     try:
         cen = centralmod.design_central(pl, fref, c["reference_damping"], c["control_weight"],
-                                        c["band_snr"], c["input_noise_snr"])
+                                        c["band_snr"], c["input_noise_snr"],
+                                        c["observer_time_constant_s"])
     except YkgenError as e:
         raise e.located(file, "plant")
     tones = y["tones_hz"]
@@ -133,7 +137,16 @@ def build(cfg, base=".", file=None, plant=None):
         fc = float(np.sqrt(min(tones) * max(tones)))
         pole = float(np.exp(-2 * np.pi * fc * pl.dt))
     try:
-        basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole)
+        kb = kc = 0.0
+        if y["basis"] == "kautz":
+            fk = y["kautz_frequency_hz"]
+            if fk == cfgmod.AUTO:
+                fk = float(np.sqrt(min(tones) * max(tones)))
+            if not 0 < fk < 0.5 * pl.fs:
+                raise YkgenError(f"the Kautz frequency {fk:g} Hz must lie between 0 and the Nyquist "
+                                 f"frequency {0.5 * pl.fs:g} Hz", file, "youla.kautz_frequency_hz")
+            kb, kc = youla.kautz_parameters(fk, y["kautz_damping"], pl.dt)
+        basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole, kb, kc)
         Fz = youla.lowpass(y["filter_corner_hz"], pl.dt, y["filter_order"])
         th = youla.theta_star(pl.secondary, cen, basis, Fz, tones)
     except YkgenError as e:
@@ -147,10 +160,29 @@ def build(cfg, base=".", file=None, plant=None):
     ylim = cfg["safety"]["measurement_limit"]
     if ylim == cfgmod.AUTO:
         ylim = cfg["simulation"]["adc_full_scale"]
+    rows = targets = None
+    period = 0
+    if a["regularization"] > 0:
+        sigma = cfg["simulation"]["noise_std"] if a["noise_std"] == cfgmod.AUTO else a["noise_std"]
+        if not sigma > 0:
+            raise YkgenError("the regularizer needs the measurement noise level: set adaptation.noise_std "
+                             "(or simulation.noise_std), or adaptation.regularization = 0", file,
+                             "adaptation.noise_std")
+        R, theta_r = youla.noise_prior(pl.secondary, cen, basis, Fz)
+        try:
+            W = np.linalg.cholesky(R).T
+        except np.linalg.LinAlgError:
+            raise YkgenError("the basis responses through the loop are linearly dependent (singular noise "
+                             "Gram matrix): reduce youla.n_q or set adaptation.regularization = 0", file,
+                             "adaptation.regularization") from None
+        period = int(a["regularization_period"])
+        # n_q rows, one every `period` updates: on average regularization x sigma^2 x R per update
+        rows = np.sqrt(a["regularization"] * sigma ** 2 * basis.n_q * period) * W
+        targets = rows @ theta_r
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
-                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)))
+                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period)
 
 
 def default_tones(pl):
@@ -198,7 +230,10 @@ def coefficients(d, realization=None):
     fz, (fB,), (fC,) = _linear(d.Fz.A, [d.Fz.B], [d.Fz.C], "modal")
     b = d.basis
     basis = {"kind": b.kind, "n_q": b.n_q, "spacing": b.spacing, "pole": b.pole,
-             "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2)}
+             "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2),
+             "kautz_b": b.kautz_b, "kautz_c": b.kautz_c, "kautz_a1": b.kautz_b * (b.kautz_c - 1),
+             "kautz_g0": float(np.sqrt(1 - b.kautz_c ** 2)),
+             "kautz_g1": float(np.sqrt((1 - b.kautz_c ** 2) * (1 - b.kautz_b ** 2)))}
     return {
         "observer": obs, "obs_B": oB, "obs_L": oL, "obs_C": oC, "obs_F": oF,
         "t12": t12, "t12_B": tB, "t12_C": tC,
@@ -207,4 +242,7 @@ def coefficients(d, realization=None):
         "inv_lambda": 1.0 / d.forgetting, "p0": d.p0, "d_max": d.d_max,
         "u_max": d.saturation, "theta0": d.theta0, "y_max": d.measurement_limit,
         "theta_max": d.theta_limit, "holdoff": d.holdoff,
+        "reg_period": d.reg_period,
+        "reg_rows": d.reg_rows if d.reg_period else np.zeros((0, d.basis.n_q)),
+        "reg_targets": d.reg_targets if d.reg_period else np.zeros(0),
     }

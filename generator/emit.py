@@ -161,7 +161,7 @@ def render(design, precision=None):
     ]
     b = c["basis"]
     nq = b["n_q"]
-    bank_len = nq if b["kind"] == "laguerre" else (nq - 1) * b["spacing"]
+    bank_len = {"laguerre": nq, "kautz": 3 * nq // 2}.get(b["kind"], (nq - 1) * b["spacing"])
     consts = [{"name": "umax", "value": literal(c["u_max"], precision)},
               {"name": "ymax", "value": literal(c["y_max"], precision)},
               {"name": "tmax", "value": literal(c["theta_max"], precision)},
@@ -173,6 +173,14 @@ def render(design, precision=None):
         consts += [{"name": "pole", "value": literal(b["pole"], precision)},
                    {"name": "gain", "value": literal(b["gain"], precision)},
                    {"name": "allpass", "value": literal(b["allpass_gain"], precision)}]
+    if b["kind"] == "kautz":
+        consts += [{"name": k, "value": literal(v, precision)} for k, v in
+                   (("kb", b["kautz_b"]), ("kc", b["kautz_c"]), ("ka1", b["kautz_a1"]),
+                    ("kmc", -b["kautz_c"]), ("kg0", b["kautz_g0"]), ("kg1", b["kautz_g1"]))]
+    reg_period = int(c.get("reg_period", 0))
+    if reg_period:
+        arrays.append(_arr("reg_rows", c["reg_rows"], precision))
+        arrays.append(_arr("reg_targets", c["reg_targets"], precision))
     N, NT, NF = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"])
     ctx = dict(name=name, NAME=NAME, version=__version__, hash=h, plant=design.plant.name,
                fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision=precision,
@@ -180,7 +188,8 @@ def render(design, precision=None):
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
-               tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]))
+               tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
+               reg_period=reg_period)
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False)
     files = {
@@ -201,7 +210,7 @@ def memory(ctx, arrays, consts):
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
-    ints = 8 * 4  # head_r, head_v, status, adapt, the three counters, hold
+    ints = 9 * 4  # head_r, head_v, status, adapt, the three counters, hold, phase
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff"])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}
@@ -224,8 +233,10 @@ def flop_count(c):
         return body + 2 * n * n_inputs
     N, NT, NF, nq = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"]), c["basis"]["n_q"]
     dot = lambda n: 2 * n - 1  # noqa: E731
-    bank = (2 + 2 * (nq - 1)) if c["basis"]["kind"] == "laguerre" else 0
-    bank_adv = 2 * (nq - 1) * 3 // 2 if c["basis"]["kind"] == "laguerre" else 0
+    kind = c["basis"]["kind"]
+    # per section: pole pair 4, even output 3, odd output 1, all-pass 4
+    bank = {"laguerre": 2 + 2 * (nq - 1), "kautz": 12 * (nq // 2)}.get(kind, 0)
+    bank_adv = 2 * (nq - 1) * 3 // 2 if kind == "laguerre" else 0
     ud = nq * (nq - 1) + nq + (nq * 8) + nq * (nq - 1) * 2 + nq
     total = (1 + dot(N)            # eps
              + 2 * dot(NT)         # v, c

@@ -264,7 +264,7 @@ class TargetRegulator:
         self.output()  # the firmware reads the prepared command every sample
 
     def raw_state(self, nbytes):
-        raw = self.emu.read("ykh_state", nbytes + 32)
+        raw = self.emu.read("ykh_state", nbytes + 36)
         vec = np.frombuffer(raw[:nbytes], self.t)
-        head_r, head_v, status, _, n_inv, n_sat, n_res, hold = struct.unpack_from("<iiIiIIII", raw, nbytes)
-        return vec, (head_r, head_v), (status, n_inv, n_sat, n_res, hold)
+        head_r, head_v, status, _, n_inv, n_sat, n_res, hold, phase = struct.unpack_from("<iiIiIIIII", raw, nbytes)
+        return vec, (head_r, head_v), (status, n_inv, n_sat, n_res, hold, phase)

@@ -110,6 +110,16 @@ class Bank:
             self.p_prev = t(0.0)
             self.s = np.zeros(self.n_q - 1, t)
             self.p = t(0.0)
+        elif self.kind == "kautz":
+            self.b = t(c["kautz_b"])
+            self.c = t(c["kautz_c"])
+            self.a1 = t(c["kautz_a1"])      # b (c - 1)
+            self.mc = t(-c["kautz_c"])
+            self.g0 = t(c["kautz_g0"])      # sqrt(1 - c^2)
+            self.g1 = t(c["kautz_g1"])      # sqrt((1 - c^2)(1 - b^2))
+            self.w1 = np.zeros(self.n_q // 2, t)
+            self.w2 = np.zeros(self.n_q // 2, t)
+            self.w = np.zeros(self.n_q // 2, t)    # the newest section values, until the advance
         else:
             self.spacing = int(c["spacing"])
             self.buf = np.zeros((self.n_q - 1) * self.spacing, t)
@@ -123,6 +133,17 @@ class Bank:
             psi[0] = self.g * self.p
             for q in range(self.n_q - 1):
                 psi[q + 1] = self.s[q] - self.a * psi[q]
+        elif self.kind == "kautz":
+            # section k: w = s - a1 w1 + c w2 (the pole pair), psi_2k = g0 (w - b w1),
+            # psi_2k+1 = g1 w1, and the all-pass output -c w + a1 w1 + w2 feeds section k + 1
+            s = r
+            for k in range(self.n_q // 2):
+                w1, w2 = self.w1[k], self.w2[k]
+                w = (s - self.a1 * w1) + self.c * w2
+                self.w[k] = w
+                psi[2 * k] = self.g0 * (w - self.b * w1)
+                psi[2 * k + 1] = self.g1 * w1
+                s = (self.mc * w + self.a1 * w1) + w2
         else:
             self.r = r
             psi[0] = r
@@ -134,6 +155,9 @@ class Bank:
         if self.kind == "laguerre":
             self.p_prev = self.p
             self.s = self.a * self.s + self.c * self.psi[: self.n_q - 1]
+        elif self.kind == "kautz":
+            self.w2 = self.w1.copy()
+            self.w1 = self.w.copy()
         elif self.buf.shape[0]:
             self.buf[1:] = self.buf[:-1].copy()
             self.buf[0] = self.r
@@ -141,6 +165,8 @@ class Bank:
     def state(self):
         if self.kind == "laguerre":
             return np.concatenate([[self.p_prev], self.s]).astype(self.t)
+        if self.kind == "kautz":
+            return np.concatenate([np.stack([self.w1, self.w2], axis=1).ravel(), self.w]).astype(self.t)
         return self.buf.copy()
 
 
@@ -168,6 +194,9 @@ class Regulator:
         self.y_max = t(c["y_max"])
         self.theta_max = t(c["theta_max"])
         self.holdoff = int(c.get("holdoff", 0))
+        self.reg_period = int(c.get("reg_period", 0))
+        self.reg_rows = np.asarray(c.get("reg_rows", np.zeros((0, 0))), t)
+        self.reg_targets = np.asarray(c.get("reg_targets", np.zeros(0)), t)
         self.theta0 = arr("theta0")
         self.n_q = int(c["basis"]["n_q"])
         self.adapt = True
@@ -193,6 +222,7 @@ class Regulator:
     def reset_adaptation(self):
         t, n = self.t, self.n_q
         self.theta = self.theta0.copy()
+        self.phase = 0
         # U and D live as lists of scalars of type t: the U-D update is scalar code.
         self.U = [[t(1.0) if i == j else t(0.0) for j in range(n)] for i in range(n)]
         self.D = [self.p0] * n
@@ -248,7 +278,17 @@ class Regulator:
         if self.hold > 0:
             self.hold -= 1
         elif self.adapt:
-            e0 = y - c
+            reg = self.reg_period and self.phase % self.reg_period == self.reg_period - 1
+            if reg:
+                # this update takes a fictitious measurement of the design-time noise prior
+                # instead of the data (docs/design.md, "Regularization")
+                i = self.phase // self.reg_period
+                phi = self.reg_rows[i]
+                e0 = self.reg_targets[i]
+            else:
+                e0 = y - c
+            if self.reg_period:
+                self.phase = self.phase + 1 if self.phase + 1 < self.reg_period * self.n_q else 0
             et = e0 - seq_dot(self.theta, phi)
             K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
             self.theta = self.theta + np.array(K, self.t) * et
@@ -278,5 +318,6 @@ class Regulator:
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
-            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold], np.uint32),
+            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
+                                self.phase], np.uint32),
         }

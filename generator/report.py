@@ -343,7 +343,7 @@ def _table1(name, metrics):
                    "max amplification (dB)", "response (s)", "the paper: on / off / dB"], rows)
 
 
-def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre"), hinf=True):
+def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre", "kautz"), hinf=True):
     """Write report.html, report.md, report.json and the PNG figures into ``outdir``
     (atomically: a temporary directory beside it, then a rename). ``segment_s`` shortens every
     scenario segment (quick reports and tests)."""

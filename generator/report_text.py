@@ -20,9 +20,13 @@ def design_summary(d):
     lines.append(f"max |pole|: regulator (A~ + B~F) {np.max(np.abs(cl)):.6f}, observer (A~ - L_p C~) {np.max(np.abs(ob)):.6f}")
     lines.append("T12 poles (Hz, damping): " + ", ".join(f"{f:.1f}/{z:.3f}" for f, z in sorted(_fz(np.linalg.eigvals(d.A_cl), d.G.dt))))
     b = d.basis
-    extra = f", spacing {b.spacing}" if b.kind == "spaced_delay" else (f", pole {b.pole:.4f}" if b.kind == "laguerre" else "")
+    extra = {"spaced_delay": f", spacing {b.spacing}", "laguerre": f", pole {b.pole:.4f}",
+             "kautz": f", pole pair at {d.config['youla']['kautz_frequency_hz'] if d.config['youla']['kautz_frequency_hz'] != 'auto' else float(np.sqrt(min(d.tones_hz) * max(d.tones_hz))):.1f} Hz, "
+                      f"damping {d.config['youla']['kautz_damping']:g}"}.get(b.kind, "")
     lines.append(f"Q basis {b.kind}, n_q = {b.n_q}{extra}; F(z) corner {d.config['youla']['filter_corner_hz']:g} Hz")
-    lines.append(f"RLS: lambda {d.forgetting}, P(0) = {d.p0:g} I, D bound {d.d_max:g}")
+    reg = (f"; noise prior: one fictitious measurement every {d.reg_period} updates" if d.reg_period
+           else "; no noise prior")
+    lines.append(f"RLS: lambda {d.forgetting}, P(0) = {d.p0:g} I, D bound {d.d_max:g}{reg}")
     lines.append("theta* at tones " + ", ".join(f"{t:g}" for t in d.tones_hz) + " Hz: " +
                  np.array2string(d.theta_star, precision=4, max_line_width=1000))
     f = np.linspace(0.5, 0.5 * d.plant.fs - 0.5, 4000)
@@ -31,4 +35,17 @@ def design_summary(d):
     lines.append(f"LQG sensitivity: max {20 * np.log10(np.max(np.abs(S0))):.2f} dB, at "
                  f"{c.ref_frequency_hz:.1f} Hz {20 * np.log10(abs(youla.t_blocks(d.G, c, [c.ref_frequency_hz])[0][0])):.2f} dB")
     lines.append(f"with theta*: max {20 * np.log10(np.max(np.abs(S))):.2f} dB at {f[np.argmax(np.abs(S))]:.1f} Hz")
+    lines.append("central loop (Q = 0) on the plant with every modal frequency scaled: " + ", ".join(
+        f"x{s:g} {'stable' if r < 1 else 'UNSTABLE'} (max |pole| {r:.6f})" for s, r in robust_central(d)))
     return "\n".join(lines)
+
+
+def robust_central(d, scales=(0.9, 1.1)):
+    """The central loop's largest closed-loop pole on the design model with every modal
+    frequency scaled (the simulator's `plant_frequency_scale` perturbation)."""
+    from .plant import perturbed
+    out = []
+    for s in scales:
+        A = youla.interconnection(perturbed(d.G, s), d.central)[0]
+        out.append((s, float(np.max(np.abs(np.linalg.eigvals(A))))))
+    return out

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import emit
+from . import emit, verify
 from .design import coefficients
 from . import simulate as sim
 from .reference import Regulator
@@ -45,7 +45,7 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         emu = Emulator(elf, p)
         c = doc["coefficients"]
         b = c["basis"]
-        delay_len = 0 if b["kind"] == "laguerre" else (b["n_q"] - 1) * b["spacing"]
+        delay_len = verify.delay_length(b)
         treg = TargetRegulator(emu, d.name, p.precision, dm, delay_len)
         ref = Regulator(coefficients(d), p.precision)
         rep = Report(p.precision)

@@ -54,7 +54,7 @@ typedef struct {{
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
     {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
-    uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold;
+    uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -108,13 +108,18 @@ class CRegulator:
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
-                (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold))
+                (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
 
     def reset_adaptation(self):
         getattr(self.lib, f"{self.name}_reset_adaptation")(self.s)
+
+def delay_length(basis):
+    """Length of a delay bank's circular buffer (0 for the recursive banks)."""
+    return (basis["n_q"] - 1) * basis["spacing"] if basis["kind"] in ("delay", "spaced_delay") else 0
+
 
 @dataclass
 class Mismatch:
@@ -220,7 +225,7 @@ class Lockstep:
                 return False
         if not np.array_equal(rstat, cstat):
             j = int(np.argmax(rstat != cstat))
-            f = ("status", "n_invalid", "n_saturated", "n_resets", "hold")[j]
+            f = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase")[j]
             self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
@@ -246,7 +251,7 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
         raise YkgenError(f"'{directory}' holds {dm['real']} code, not {precision}")
     coeffs = coefficients(design)
     b = coeffs["basis"]
-    delay_len = 0 if b["kind"] == "laguerre" else (b["n_q"] - 1) * b["spacing"]
+    delay_len = delay_length(b)
     rep = Report(precision)
     for name in scenarios:
         sc = sim.scenario(design, name)

@@ -13,7 +13,18 @@ import scipy.signal
 from .errors import YkgenError
 from .plant import StateSpace
 
-BASES = ("delay", "spaced_delay", "laguerre")
+BASES = ("delay", "spaced_delay", "laguerre", "kautz")
+
+
+def kautz_parameters(f_hz, damping, dt):
+    """The two-parameter Kautz basis (Heuberger, Van den Hof, Wahlberg, ch. 2) with its pole
+    pair at an analog f_hz and damping mapped by z = exp(s dt): denominator
+    z^2 + b (c - 1) z - c, so c = -|xi|^2 and b = 2 Re(xi) / (1 + |xi|^2)."""
+    w = 2 * np.pi * f_hz
+    xi = np.exp(complex(-damping * w, w * np.sqrt(1.0 - damping ** 2)) * dt)
+    c = -abs(xi) ** 2
+    b = 2 * xi.real / (1 - c)
+    return float(b), float(c)
 
 
 def lowpass(corner_hz, dt, order=2):
@@ -36,6 +47,8 @@ class Basis:
     n_q: int
     spacing: int = 1      # delay kinds
     pole: float = 0.0     # laguerre
+    kautz_b: float = 0.0  # kautz: denominator z^2 + b (c - 1) z - c
+    kautz_c: float = 0.0
 
     def __post_init__(self):
         if self.kind not in BASES:
@@ -48,11 +61,20 @@ class Basis:
             raise YkgenError(f"the delay spacing must be a positive integer, got {self.spacing}")
         if self.kind == "laguerre" and not 0.0 <= self.pole < 1.0:
             raise YkgenError(f"the Laguerre pole must lie in [0, 1), got {self.pole}")
+        if self.kind == "kautz":
+            if self.n_q % 2:
+                raise YkgenError(f"the Kautz basis comes in pairs: n_q must be even, got {self.n_q}")
+            if not (abs(self.kautz_b) < 1.0 and abs(self.kautz_c) < 1.0):
+                raise YkgenError("the Kautz pole pair must lie inside the unit circle")
 
     @property
     def n_states(self):
         if self.kind == "laguerre":
             return self.n_q  # p(k-1) and one state per all-pass section
+        if self.kind == "kautz":
+            # w(k-1), w(k-2) of each second-order section, then the sections' newest w,
+            # kept from the output until the advance
+            return 3 * self.n_q // 2
         return (self.n_q - 1) * self.spacing
 
     def freqresp(self, z):
@@ -65,6 +87,14 @@ class Basis:
             first = np.sqrt(1 - a * a) / (1 - a * zi)
             allpass = (zi - a) / (1 - a * zi)
             return first[:, None] * allpass[:, None] ** q[None, :]
+        if self.kind == "kautz":
+            b, c = self.kautz_b, self.kautz_c
+            den = z * z + b * (c - 1) * z - c
+            ap = (-c * z * z + b * (c - 1) * z + 1) / den
+            even = np.sqrt(1 - c * c) * z * (z - b) / den
+            odd = np.sqrt((1 - c * c) * (1 - b * b)) * z / den
+            pair = ap[:, None] ** (q[None, :] // 2)
+            return np.where(q[None, :] % 2 == 0, even[:, None], odd[:, None]) * pair
         return z[:, None] ** (-(q * self.spacing))[None, :]
 
 
@@ -124,3 +154,18 @@ def sensitivity(G, central, basis, Fz, theta, f_hz):
     z = np.exp(2j * np.pi * f * G.dt)
     Q = (basis.freqresp(z) @ np.asarray(theta, float)) * Fz.freqresp(f)
     return T11 + T12 * Q * T21
+
+
+def noise_prior(G, central, basis, Fz, n_freq=4096):
+    """The design model's knowledge of white measurement noise, for the regularizer
+    (docs/design.md, "Regularization"). With V(w) = T12 T21 F beta the basis responses through
+    the loop, white noise of unit variance at the measurement adds the information
+    R = mean over w of Re(V^H V) per sample, and pulls theta towards theta_R = -R^-1 r,
+    r = mean of Re(V^H T11): the theta that amplifies such noise least. Returns (R, theta_R)."""
+    f = (np.arange(n_freq) + 0.5) * (0.5 / G.dt) / n_freq   # midpoints of (0, Nyquist)
+    T11, T12, T21, _ = t_blocks(G, central, f)
+    z = np.exp(2j * np.pi * f * G.dt)
+    V = (T12 * T21 * Fz.freqresp(f))[:, None] * basis.freqresp(z)
+    R = (V.conj().T @ V).real / n_freq
+    r = (V.conj().T @ T11).real / n_freq
+    return 0.5 * (R + R.T), -np.linalg.solve(R, r)

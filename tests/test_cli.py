@@ -112,6 +112,10 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nplant_frequency_scale = 0.0"), ["scenarios.x.plant_frequency_scale", ">= 0.1"]),
     (BASE.format(plant='example = "strut"', extra="[safety]\nresume_holdoff_s = -1.0"), ["safety.resume_holdoff_s", ">= 0"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[70.0], []]"), ["scenarios.x.segments", "at least 1 numbers"]),
+    (BASE.format(plant='example = "strut"', extra='[youla]\nbasis = "kautz"\nn_q = 7'), ["youla", "n_q must be even"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\nkautz_damping = 1.0"), ["youla.kautz_damping", "< 1"]),
+    (BASE.format(plant='example = "strut"', extra="[simulation]\nnoise_std = 0.0"), ["adaptation.noise_std", "noise level"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nregularization = -1.0"), ["adaptation.regularization", ">= 0"]),
 ]
 
 

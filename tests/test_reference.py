@@ -90,7 +90,8 @@ def test_noise_free_run_converges_to_theta_star():
     """n_q = 2 x tones makes theta* unique; with no noise and no quantization the RLS must reach it."""
     d = D.load_design("strut", {"youla.n_q": 6, "youla.tones_hz": [35.0, 70.0, 105.0],
                                 "simulation.noise_std": 0.0, "simulation.adc_bits": 0,
-                                "simulation.dac_bits": 0, "precision": "float64"})
+                                "simulation.dac_bits": 0, "precision": "float64",
+                                "adaptation.regularization": 0.0})  # the paper's plain RLS
     sc = S.scenario(d, "case1")
     sc.segment_s = 8.0
     r = S.run(d, sc)
@@ -128,3 +129,29 @@ def test_invalid_measurements_freeze_the_state(strut):
     assert s["status"][1] == 4
     assert all(np.all(np.isfinite(v)) for k, v in s.items() if k != "status")
     assert np.any(s["theta"] != 0)
+
+
+def test_regularizer_step_is_an_rls_step_on_the_prior_row_and_ignores_the_data(strut):
+    """Every regularization_period-th update is one textbook RLS step on (W_i, y_i) of the
+    design-time prior, whatever y the sensor gave that sample."""
+    from ykgen.rls import rls_textbook
+    m = strut.reg_period
+    assert m >= 2
+    regs = [Regulator(D.coefficients(strut), "float64") for _ in range(2)]
+    rng = np.random.default_rng(7)
+    ys = 0.05 * rng.standard_normal(m - 1)
+    for reg in regs:
+        for y in ys:
+            reg.update(y)
+    r0 = regs[0]
+    assert r0.phase == m - 1
+    n = r0.n_q
+    U = np.array([[float(r0.U[i][j]) for j in range(n)] for i in range(n)])
+    P = U @ np.diag([float(x) for x in r0.D]) @ U.T
+    w, yf = strut.reg_rows[0], strut.reg_targets[0]
+    _, theta_expected = rls_textbook(P, r0.theta.astype(float), w, yf - r0.theta @ w, strut.forgetting)
+    regs[0].update(0.3)
+    regs[1].update(-0.7)
+    assert np.array_equal(regs[0].theta, regs[1].theta)
+    np.testing.assert_allclose(regs[0].theta, theta_expected, rtol=1e-9, atol=1e-12)
+    assert regs[0].phase == m

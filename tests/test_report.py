@@ -53,7 +53,7 @@ def test_strut_report_files_and_sections(strut_report):
     for title in ("The plant", "The central controller", "Scenario case1", "Scenario case2", "The Q basis",
                   "float32 against float64", "H-infinity baseline"):
         assert title in html, title
-    assert set(doc["bases"]) == {"delay", "spaced_delay", "laguerre"}
+    assert set(doc["bases"]) == {"delay", "spaced_delay", "laguerre", "kautz"}
     assert json.loads((out / "report.json").read_text())["design"] == "strut"
 
 
@@ -114,7 +114,7 @@ def test_d2c_tustin_keeps_the_frequency_response():
 
 def test_gipsa_and_mat_plant_reports(tmp_path):
     d = D.load_design("gipsa")
-    doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("laguerre",))
+    doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("kautz",))
     _check_report(tmp_path / "gipsa", doc)
     # a user plant from a MATLAB file: the strut's model saved as (A, B, C, D, Ts)
     s = D.load_design("strut")
@@ -123,7 +123,7 @@ def test_gipsa_and_mat_plant_reports(tmp_path):
                                           "Ts": G.dt})
     (tmp_path / "u.toml").write_text('name = "matplant"\n[plant.secondary]\nfile = "p.mat"\n')
     du = D.load_design(str(tmp_path / "u.toml"))
-    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("laguerre",), hinf=False)
+    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("kautz",), hinf=False)
     _check_report(tmp_path / "user", doc)
     assert doc["plant_info"]["order"] == G.n and doc["hinf"] is None
 
@@ -151,9 +151,9 @@ def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
 def test_an_earlier_report_is_replaced_and_the_parent_created(tmp_path):
     d = D.load_design("strut")
     out = tmp_path / "a" / "b" / "rep"
-    R.build(d, out, segment_s=0.5, progress=False, bases=("laguerre",), hinf=False)
+    R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
     (out / "stale.png").write_bytes(b"old")
-    doc = R.build(d, out, segment_s=0.5, progress=False, bases=("laguerre",), hinf=False)
+    doc = R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
     assert not (out / "stale.png").exists() and (out / "report.json").exists()
     assert sorted(p.name for p in out.parent.iterdir()) == ["rep"]
     assert doc["scenarios"]["case1"]["precision"] == d.precision
@@ -163,6 +163,6 @@ def test_without_slycot_the_section_says_so(tmp_path, monkeypatch):
     import sys
     monkeypatch.setitem(sys.modules, "slycot", None)   # import slycot now raises ImportError
     d = D.load_design("strut")
-    doc = R.build(d, tmp_path / "r", segment_s=0.6, progress=False, bases=("laguerre",))
+    doc = R.build(d, tmp_path / "r", segment_s=0.6, progress=False, bases=("kautz",))
     html = _check_report(tmp_path / "r", doc)
     assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html

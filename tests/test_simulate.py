@@ -38,15 +38,24 @@ def test_response_time_definition():
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
-def test_float32_and_float64_agree_within_1_db(strut, name):
+def test_float32_and_float64_agree_within_1_db_and_meet_the_acceptance_figures(strut, name):
+    """Issue 2's acceptance on the default strut design (noise std 0.002 = 2.5 % of the
+    disturbance's sigma): case one <= -25 dB, each case-two segment <= -22 dB, every tone
+    down by >= 40 dB, nothing amplified by more than 6 dB, <= 0.15 s after each change."""
     sc = S.scenario(strut, name)
+    assert sc.noise_std >= 0.02 * 0.08
     m32 = S.run(strut, sc, "float32").metrics
     m64 = S.run(strut, sc, "float64").metrics
+    for m in (m32, m64):
+        for i, seg in enumerate(m["segments"]):
+            assert seg["attenuation_db"] <= (-25.0 if name == "case1" else -22.0), seg
+            assert seg["min_tone_suppression_db"] >= 40.0, seg
+            assert seg["max_amplification_db"] <= 6.0, seg
+            if i > 0:
+                assert seg["response_time_s"] <= 0.15, seg
     for a, b in zip(m32["segments"], m64["segments"]):
         for key in ("attenuation_db", "max_amplification_db", "min_tone_suppression_db"):
             assert abs(a[key] - b[key]) <= 1.0, (key, a[key], b[key])
-        # the attenuation the paper reports is there in both (more than 20 dB)
-        assert a["attenuation_db"] < -20 and b["attenuation_db"] < -20
 
 
 def test_scenarios_are_the_papers(strut):

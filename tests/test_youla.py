@@ -73,3 +73,73 @@ def test_delay_bases_are_delays():
     z = np.exp(1j * 0.3)
     np.testing.assert_allclose(b.freqresp(z)[0], z ** -np.array([0, 3, 6, 9]))
     assert youla.Basis("delay", 4, spacing=9).spacing == 1
+
+
+def _kautz_impulse(b, c, n_q, n):
+    """Impulse responses of the Kautz functions from their transfer functions in z^-1,
+    filtered by scipy (independent of the bank's own recursion)."""
+    den = [1.0, b * (c - 1.0), -c]
+    ap_num = [-c, b * (c - 1.0), 1.0]
+    x = np.zeros(n)
+    x[0] = 1.0
+    out = []
+    for k in range(n_q // 2):
+        out.append(np.sqrt(1 - c * c) * scipy.signal.lfilter([1.0, -b], den, x))
+        out.append(np.sqrt((1 - c * c) * (1 - b * b)) * scipy.signal.lfilter([0.0, 1.0], den, x))
+        x = scipy.signal.lfilter(ap_num, den, x)
+    return np.array(out).T
+
+
+def test_kautz_bank_is_the_kautz_basis_and_orthonormal():
+    from ykgen import design as D, reference
+    d = D.load_design("strut", {"youla.basis": "kautz", "youla.n_q": 8, "youla.kautz_frequency_hz": 70.0,
+                                "youla.kautz_damping": 0.3})
+    b, c = d.basis.kautz_b, d.basis.kautz_c
+    # the pole pair is where it was asked for: 70 Hz, damping 0.3
+    s = np.log(np.roots([1.0, b * (c - 1.0), -c]).astype(complex)) * d.plant.fs
+    assert np.allclose(abs(s) / (2 * np.pi), 70.0) and np.allclose(-s.real / abs(s), 0.3)
+    bank = reference.Bank(D.coefficients(d)["basis"], np.float64)
+    n = 6000
+    H = np.zeros((n, 8))
+    for k in range(n):
+        H[k] = bank.output(1.0 if k == 0 else 0.0)
+        bank.advance()
+    assert np.allclose(H, _kautz_impulse(b, c, 8, n), atol=1e-12)
+    assert np.allclose(H.T @ H, np.eye(8), atol=1e-9)
+    # and the analysis path's frequency response is the same basis
+    f = np.fft.rfftfreq(n, d.G.dt)
+    assert np.allclose(np.fft.rfft(H, axis=0), d.basis.freqresp(np.exp(2j * np.pi * f * d.G.dt)), atol=1e-9)
+
+
+def test_kautz_needs_pairs():
+    from ykgen import design as D
+    with pytest.raises(YkgenError, match="n_q must be even"):
+        D.load_design("strut", {"youla.basis": "kautz", "youla.n_q": 7})
+
+
+def test_noise_prior_is_the_least_noise_amplifying_theta(strut):
+    """theta_R minimizes the white-noise power of the residual, mean |S(theta)|^2 over
+    frequency, computed here from the sensitivity itself on a finer grid."""
+    R, theta_r = youla.noise_prior(strut.G, strut.central, strut.basis, strut.Fz)
+    f = (np.arange(20000) + 0.5) * (0.5 * strut.plant.fs) / 20000
+    def power(th):
+        return np.mean(np.abs(youla.sensitivity(strut.G, strut.central, strut.basis, strut.Fz, th, f)) ** 2)
+    p0 = power(theta_r)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        d = rng.standard_normal(strut.basis.n_q) * 0.05
+        # the quadratic form R predicts the excess, and it is positive
+        assert power(theta_r + d) > p0
+        assert abs((power(theta_r + d) - p0) - d @ R @ d) < 1e-3 * (d @ R @ d)
+
+
+def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
+    R, theta_r = youla.noise_prior(strut.G, strut.central, strut.basis, strut.Fz)
+    a = strut.config["adaptation"]
+    kappa, m, sigma = a["regularization"], strut.reg_period, strut.config["simulation"]["noise_std"]
+    W = strut.reg_rows
+    assert m == a["regularization_period"] and W.shape == (strut.basis.n_q, strut.basis.n_q)
+    per_update = W.T @ W / (strut.basis.n_q * m)
+    assert np.allclose(per_update, kappa * sigma ** 2 * R, rtol=1e-9, atol=0)
+    # the fictitious measurements are those of theta_R: zero a-priori error there
+    assert np.allclose(strut.reg_targets, W @ theta_r)
