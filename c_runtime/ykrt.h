@@ -2,7 +2,7 @@
  * ykrt.h: the hand-written runtime of ykgen regulators (C99, no heap, no recursion, no libm).
  *
  * Every function is static: a generated NAME.c defines YKRT_REAL (float or double) and
- * YKRT_LAGUERRE or YKRT_DELAY (the basis bank it uses) and YKRT_DENSE for the dense
+ * YKRT_LAGUERRE, YKRT_KAUTZ or YKRT_DELAY (the basis bank it uses) and YKRT_DENSE for the dense
  * realization, and includes this file once, so two regulators of different precision or prefix link into one
  * program without clashes, and the compiler sees each call with its constant dimensions.
  *

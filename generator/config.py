@@ -127,7 +127,7 @@ SCHEMA = {
         "d_max": (_num(0, lo_open=True, auto=True), AUTO),
         "theta0": (_choice("zero", "star"), "zero"),
         "regularization": (_num(0), 3.0),
-        "regularization_period": (_num(1, 1000, integer=True), 4),
+        "regularization_period": (_num(2, 1000, integer=True), 4),
         "noise_std": (_num(0, lo_open=True, auto=True), AUTO),
     },
     "actuator": {

@@ -111,8 +111,14 @@ def check_precision(design, coeffs, prec):
             hint = "use float64" + ("" if design.realization == "modal" else " or the modal realization")
             raise YkgenError(f"precision {prec}: rounding the coefficients moves a pole of "
                              f"{what} to |z| = {rho:.9f}; {hint}")
-    if coeffs["basis"]["kind"] == "laguerre" and not abs(coeffs["basis"]["pole"]) < 1.0:
+    b = coeffs["basis"]
+    if b["kind"] == "laguerre" and not abs(b["pole"]) < 1.0:
         raise YkgenError(f"precision {prec}: the Laguerre pole rounds onto the unit circle")
+    if b["kind"] == "kautz":
+        t = np.float32 if prec == "float32" else np.float64
+        if not (abs(t(b["kautz_b"])) < 1 and abs(t(b["kautz_c"])) < 1):
+            raise YkgenError(f"precision {prec}: the Kautz pole pair rounds onto the unit circle; "
+                             "use float64 or a larger youla.kautz_damping")
 
 
 def _arr(name, values, precision):

@@ -467,7 +467,10 @@ def _build(d, out, segment_s, prog, bases, hinf):
         doc["bases"][kind] = {"attenuation_db": s0["attenuation_db"], "max_abs_theta": r.metrics["max_abs_theta"],
                               "min_tone_suppression_db": s0["min_tone_suppression_db"],
                               "max_amplification_db": s0["max_amplification_db"]}
-        rows.append([kind + (" (the design's)" if kind == d.basis.kind else ""), f"{s0['attenuation_db']:.2f}",
+        label = kind + (" (the design's)" if kind == d.basis.kind else "")
+        if r is not first and db.basis.n_q != d.basis.n_q:
+            label += f" (n_q = {db.basis.n_q})"
+        rows.append([label, f"{s0['attenuation_db']:.2f}",
                      f"{s0['min_tone_suppression_db']:.1f}", f"{s0['max_amplification_db']:.1f}",
                      f"{r.metrics['max_abs_theta']:.2f}"])
     sections.append((f"The Q basis ({base_name})", [
@@ -531,10 +534,13 @@ def _build(d, out, segment_s, prog, bases, hinf):
 
 
 def _with_basis(d, kind):
-    """The same design with another Q basis (designs given in Python, with no file to reload)."""
+    """The same design with another Q basis (designs given in Python, with no file to reload).
+    Kautz functions come in pairs: an odd n_q is rounded up for that row."""
     from .design import build
     cfg = copy.deepcopy(d.config)
     cfg["youla"]["basis"] = kind
+    if kind == "kautz" and cfg["youla"]["n_q"] % 2:
+        cfg["youla"]["n_q"] += 1
     return build(cfg, plant=d.plant)
 
 

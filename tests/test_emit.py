@@ -40,7 +40,17 @@ def test_bit_exact_full_scenarios(tmp_path, spec, precision):
     assert n["scenario case1"] == int(10 * d.plant.fs) and n["scenario case2"] == int(15 * d.plant.fs)
 
 
-@pytest.mark.parametrize("basis", ["delay", "spaced_delay", "laguerre"])
+@pytest.mark.parametrize("ov", [{"adaptation.regularization": 0.0},
+                                {"adaptation.regularization_period": 7, "youla.basis": "laguerre"}])
+def test_bit_exact_without_the_prior_and_with_another_schedule(tmp_path, ov):
+    """The template's branch without the noise prior, and a schedule other than the default."""
+    d, out = gen(tmp_path, "strut", **ov)
+    rep = V.verify_dir(d, out, "float32", ("case1",), random_runs=1, random_samples=2000)
+    assert rep.ok, rep.mismatch
+    assert (d.reg_period == 0) == (ov.get("adaptation.regularization") == 0.0)
+
+
+@pytest.mark.parametrize("basis", ["delay", "spaced_delay", "laguerre", "kautz"])
 @pytest.mark.parametrize("realization", ["modal", "dense"])
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(n=st.integers(2, 60), seed=st.integers(0, 2 ** 31), precision=st.sampled_from(["float32", "float64"]))
@@ -346,7 +356,8 @@ int main(void) {
 
 @pytest.mark.parametrize("ov", [{}, {"youla.basis": "spaced_delay", "youla.n_q": 6, "precision": "float64"},
                                 {"realization.kind": "dense"},
-                                {"youla.basis": "delay", "youla.n_q": 2, "youla.tones_hz": [35.0]}])
+                                {"youla.basis": "delay", "youla.n_q": 2, "youla.tones_hz": [35.0]},
+                                {"youla.basis": "laguerre", "adaptation.regularization": 0.0}])
 def test_address_and_undefined_behaviour_sanitizers(tmp_path, ov):
     """The emitted code under ASan and UBSan, with NaN, inf and huge measurements and mode
     changes: no out-of-bounds access, no undefined behaviour."""

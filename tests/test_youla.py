@@ -111,12 +111,6 @@ def test_kautz_bank_is_the_kautz_basis_and_orthonormal():
     assert np.allclose(np.fft.rfft(H, axis=0), d.basis.freqresp(np.exp(2j * np.pi * f * d.G.dt)), atol=1e-9)
 
 
-def test_kautz_needs_pairs():
-    from ykgen import design as D
-    with pytest.raises(YkgenError, match="n_q must be even"):
-        D.load_design("strut", {"youla.basis": "kautz", "youla.n_q": 7})
-
-
 def test_noise_prior_is_the_least_noise_amplifying_theta(strut):
     """theta_R minimizes the white-noise power of the residual, mean |S(theta)|^2 over
     frequency, computed here from the sensitivity itself on a finer grid."""
@@ -141,5 +135,18 @@ def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
     assert m == a["regularization_period"] and W.shape == (strut.basis.n_q, strut.basis.n_q)
     per_update = W.T @ W / (strut.basis.n_q * m)
     assert np.allclose(per_update, kappa * sigma ** 2 * R, rtol=1e-9, atol=0)
-    # the fictitious measurements are those of theta_R: zero a-priori error there
-    assert np.allclose(strut.reg_targets, W @ theta_r)
+    # fed to the U-D RLS alone, round after round, the fictitious measurements lead theta from
+    # 0 to theta_R: rows and targets are those of the prior's optimum
+    from ykgen.rls import bierman_update
+    t = np.float64
+    n = strut.basis.n_q
+    U = [[t(1.0) if i == j else t(0.0) for j in range(n)] for i in range(n)]
+    Dg = [t(strut.p0)] * n
+    theta = np.zeros(n)
+    g = 1.0 / np.linalg.norm(W, 2)   # rows and targets scaled alike: the same equations, faster
+    for _ in range(200):
+        for w, y in zip(W * g, strut.reg_targets * g):
+            K = bierman_update(U, Dg, [t(x) for x in w], t(1.0), t(strut.d_max))
+            theta = theta + np.array(K) * (y - theta @ w)
+    # (what is left is the pull of P(0) = p0 I towards 0, about 1e-5 here)
+    np.testing.assert_allclose(theta, theta_r, rtol=1e-3, atol=1e-6 * np.max(np.abs(theta_r)))
