@@ -212,7 +212,7 @@ def render(design, precision=None):
 
 def memory(ctx, arrays, consts):
     """Host-independent memory figures for the firmware README: the state struct (reals, then
-    eight 32-bit words) and the coefficient data."""
+    nine 32-bit words) and the coefficient data."""
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
