@@ -146,9 +146,10 @@ static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
 /*
  * Two-parameter Kautz bank, output: nq/2 second-order sections in cascade. Section k, with
  * w1 = w(k-1), w2 = w(k-2) of that section and s its input (r for the first):
- *   w = (s - a1*w1) + c*w2             the pole pair, a1 = b(c - 1)
+ *   aw = a1*w1                         a1 = b(c - 1), shared by the next two lines
+ *   w = (s - aw) + c*w2                the pole pair
  *   psi_2k = g0*(w - b*w1),  psi_2k+1 = g1*w1
- *   s = (mc*w + a1*w1) + w2            the all-pass output, mc = -c, into section k + 1.
+ *   s = (mc*w + aw) + w2               the all-pass output, mc = -c, into section k + 1.
  * state = [w1_0, w2_0, .., w1_K-1, w2_K-1, w_0 .. w_K-1]: the newest w of each section is kept
  * there until the advance.
  */
@@ -161,12 +162,13 @@ static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_
     for (k = 0; k < nk; ++k) {
         const ykrt_real w1 = state[2 * k];
         const ykrt_real w2 = state[2 * k + 1];
-        ykrt_real w = s - a1 * w1;
+        const ykrt_real aw = a1 * w1;
+        ykrt_real w = s - aw;
         w = w + c * w2;
         state[2 * nk + k] = w;
         psi[2 * k] = g0 * (w - b * w1);
         psi[2 * k + 1] = g1 * w1;
-        s = mc * w + a1 * w1;
+        s = mc * w + aw;
         s = s + w2;
     }
 }

@@ -132,21 +132,19 @@ def build(cfg, base=".", file=None, plant=None):
     for f in tones:
         if f >= 0.5 * pl.fs:
             raise YkgenError(f"tone {f:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file, "youla.tones_hz")
+    fc = float(np.sqrt(min(tones) * max(tones)))  # the bases' "auto": the tones' geometric mean
     pole = y["laguerre_pole"]
     if pole == cfgmod.AUTO:
-        fc = float(np.sqrt(min(tones) * max(tones)))
         pole = float(np.exp(-2 * np.pi * fc * pl.dt))
     try:
-        kb = kc = 0.0
+        kb = kc = fk = 0.0
         if y["basis"] == "kautz":
-            fk = y["kautz_frequency_hz"]
-            if fk == cfgmod.AUTO:
-                fk = float(np.sqrt(min(tones) * max(tones)))
+            fk = fc if y["kautz_frequency_hz"] == cfgmod.AUTO else y["kautz_frequency_hz"]
             if not 0 < fk < 0.5 * pl.fs:
                 raise YkgenError(f"the Kautz frequency {fk:g} Hz must lie between 0 and the Nyquist "
                                  f"frequency {0.5 * pl.fs:g} Hz", file, "youla.kautz_frequency_hz")
             kb, kc = youla.kautz_parameters(fk, y["kautz_damping"], pl.dt)
-        basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole, kb, kc)
+        basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole, kb, kc, fk)
         Fz = youla.lowpass(y["filter_corner_hz"], pl.dt, y["filter_order"])
         th = youla.theta_star(pl.secondary, cen, basis, Fz, tones)
     except YkgenError as e:

@@ -240,8 +240,8 @@ def flop_count(c):
     N, NT, NF, nq = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"]), c["basis"]["n_q"]
     dot = lambda n: 2 * n - 1  # noqa: E731
     kind = c["basis"]["kind"]
-    # per section: pole pair 4, even output 3, odd output 1, all-pass 4
-    bank = {"laguerre": 2 + 2 * (nq - 1), "kautz": 12 * (nq // 2)}.get(kind, 0)
+    # per section: pole pair 4, even output 3, odd output 1, all-pass 3 (a1 w1 shared)
+    bank = {"laguerre": 2 + 2 * (nq - 1), "kautz": 11 * (nq // 2)}.get(kind, 0)
     bank_adv = 2 * (nq - 1) * 3 // 2 if kind == "laguerre" else 0
     ud = nq * (nq - 1) + nq + (nq * 8) + nq * (nq - 1) * 2 + nq
     total = (1 + dot(N)            # eps

@@ -139,11 +139,12 @@ class Bank:
             s = r
             for k in range(self.n_q // 2):
                 w1, w2 = self.w1[k], self.w2[k]
-                w = (s - self.a1 * w1) + self.c * w2
+                aw = self.a1 * w1
+                w = (s - aw) + self.c * w2
                 self.w[k] = w
                 psi[2 * k] = self.g0 * (w - self.b * w1)
                 psi[2 * k + 1] = self.g1 * w1
-                s = (self.mc * w + self.a1 * w1) + w2
+                s = (self.mc * w + aw) + w2
         else:
             self.r = r
             psi[0] = r

@@ -49,6 +49,7 @@ class Basis:
     pole: float = 0.0     # laguerre
     kautz_b: float = 0.0  # kautz: denominator z^2 + b (c - 1) z - c
     kautz_c: float = 0.0
+    kautz_hz: float = 0.0  # kautz: the pole pair's natural frequency, for the record
 
     def __post_init__(self):
         if self.kind not in BASES:
