@@ -82,7 +82,8 @@ def check_plant(ss, file=None):
 
 
 def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weight=1.0,
-                   band_snr=100.0, input_noise_snr=1.0, observer_time_constant_s=None):
+                   band_snr=100.0, input_noise_snr=1.0, observer_time_constant_s=None,
+                   regulator_time_constant_s=None):
     """LQG central controller.
 
     LQR: minimise sum e^2 + rho u^2 on the augmented model, e = C~ x~, with
@@ -108,7 +109,12 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
     try:
         # method="scipy" always: with slycot installed python-control would switch solvers,
         # and the coefficients (and their hash) must not depend on what else is installed
-        K, _, _ = control.dlqr(Atil, Btil.reshape(-1, 1), Qx, np.array([[rho]]), method="scipy")
+        # A prescribed degree of stability for the state feedback too: LQR on (A/alpha, B/alpha)
+        # puts every pole of A + B F inside |z| = alpha. It is what damps a slow, lightly damped
+        # mode (the strut's rope pendulum) that the plain LQR leaves alone because it costs
+        # nothing in the weighted output.
+        a_r = 1.0 if regulator_time_constant_s is None else float(np.exp(-dt / regulator_time_constant_s))
+        K, _, _ = control.dlqr(Atil / a_r, Btil.reshape(-1, 1) / a_r, Qx, np.array([[rho]]), method="scipy")
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the LQR Riccati equation has no stabilizing solution ({e})") from None
     F = -np.asarray(K).ravel()
@@ -134,7 +140,7 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
                          "may be too close to the unit circle") from None
     Lp = np.asarray(Lp).ravel()
-    weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax)
+    weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax, alpha_regulator=a_r, alpha_observer=alpha)
     return Central(Atil, Btil, Ctil, F, Lp, n, ref, f_b, weights)
 
 

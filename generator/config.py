@@ -109,6 +109,7 @@ SCHEMA = {
         "band_snr": (_num(0), 1000.0),
         "input_noise_snr": (_num(0), 1.0),
         "observer_time_constant_s": (_num(0), None),
+        "regulator_time_constant_s": (_num(0), None),
     },
     "youla": {
         "basis": (_choice("delay", "spaced_delay", "laguerre", "kautz"), "kautz"),
@@ -286,5 +287,8 @@ def apply_overrides(raw, overrides):
         dst = raw
         for part in sect.split(".") if sect else []:
             dst = dst.setdefault(part, {})
-        dst[key] = v
+        if v is None:
+            dst.pop(key, None)     # None: back to the key's default
+        else:
+            dst[key] = v
     return raw

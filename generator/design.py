@@ -123,7 +123,7 @@ def build(cfg, base=".", file=None, plant=None):
     try:
         cen = centralmod.design_central(pl, fref, c["reference_damping"], c["control_weight"],
                                         c["band_snr"], c["input_noise_snr"],
-                                        c["observer_time_constant_s"])
+                                        c["observer_time_constant_s"], c["regulator_time_constant_s"])
     except YkgenError as e:
         raise e.located(file, "plant")
     tones = y["tones_hz"]

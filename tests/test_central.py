@@ -7,7 +7,10 @@ from ykgen import youla
 
 def test_lqr_gain_matches_independent_riccati(strut):
     c = strut.central
-    A, B = c.Atil, c.Btil.reshape(-1, 1)
+    # the strut prescribes a degree of stability: the Riccati equation of (A/alpha, B/alpha)
+    a = c.weights["alpha_regulator"]
+    assert a < 1.0
+    A, B = c.Atil / a, c.Btil.reshape(-1, 1) / a
     Q = np.outer(c.Ctil, c.Ctil)
     R = np.array([[c.weights["rho"]]])
     X = scipy.linalg.solve_discrete_are(A, B, Q, R)
@@ -18,14 +21,16 @@ def test_lqr_gain_matches_independent_riccati(strut):
 def test_kalman_gain_is_the_predictor_gain(strut):
     c = strut.central
     n = c.n_plant
-    A, C = c.Atil, c.Ctil.reshape(1, -1)
+    a = c.weights["alpha_observer"]
+    assert a < 1.0
+    A, C = c.Atil / a, c.Ctil.reshape(1, -1)
     Gn = np.zeros((c.N, 2))
     Gn[:n, 0] = c.Btil[:n]
     Gn[n:, 1] = c.ref.B
     W = Gn @ c.weights["Qn"] @ Gn.T
     P = scipy.linalg.solve_discrete_are(A.T, C.T, W, np.array([[1.0]]))
     M = P @ C.T / (C @ P @ C.T + 1.0)      # filter (current-estimate) gain
-    Lp = A @ M                              # one-step predictor gain
+    Lp = a * A @ M                          # one-step predictor gain of the scaled model, scaled back
     np.testing.assert_allclose(c.Lp, Lp.ravel(), rtol=1e-6, atol=1e-9 * np.max(np.abs(Lp)))
     # and it is not the filter gain: the two differ by A, which is far from identity here
     assert np.max(np.abs(c.Lp - M.ravel())) > 1e-3 * np.max(np.abs(M))
@@ -36,6 +41,22 @@ def test_closed_loop_and_observer_stable(strut, gipsa):
         c = d.central
         assert np.max(np.abs(np.linalg.eigvals(c.Atil + np.outer(c.Btil, c.F)))) < 1
         assert np.max(np.abs(np.linalg.eigvals(c.Atil - np.outer(c.Lp, c.Ctil)))) < 1
+
+
+def test_prescribed_degree_of_stability(strut):
+    # Every pole of A + B F and of A - L C inside |z| = exp(-T/tau); the plain design leaves the
+    # strut's 1.27 Hz rope pendulum at its open-loop |z| (tau about 3 s), so this can fail.
+    from ykgen import design as D
+    c = strut.central
+    tau_r = strut.config["central"]["regulator_time_constant_s"]
+    tau_o = strut.config["central"]["observer_time_constant_s"]
+    dt = strut.G.dt
+    assert np.max(np.abs(np.linalg.eigvals(c.Atil + np.outer(c.Btil, c.F)))) <= np.exp(-dt / tau_r) + 1e-12
+    assert np.max(np.abs(np.linalg.eigvals(c.Atil - np.outer(c.Lp, c.Ctil)))) <= np.exp(-dt / tau_o) + 1e-12
+    plain = D.load_design("strut", {"central.regulator_time_constant_s": None,
+                                     "central.observer_time_constant_s": None})
+    assert np.max(np.abs(np.linalg.eigvals(plain.G.A))) > np.exp(-dt / 2.5)
+    assert np.max(np.abs(np.linalg.eigvals(plain.central.Atil + np.outer(plain.central.Btil, plain.central.F)))) > np.exp(-dt / 2.5)
 
 
 def test_t22_is_zero_and_t12_is_order_n(strut, gipsa):
