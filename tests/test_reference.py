@@ -81,9 +81,21 @@ def test_frozen_adaptation_keeps_theta_and_reset_restores(strut):
 
 def test_dense_and_modal_realizations_agree(strut):
     ys = np.random.default_rng(4).standard_normal(500) * 0.05
-    um = _drive(Regulator(D.coefficients(strut, "modal"), "float64"), ys)
-    ud = _drive(Regulator(D.coefficients(strut, "dense"), "float64"), ys)
-    np.testing.assert_allclose(um, ud, rtol=1e-6, atol=1e-9 * np.max(np.abs(ud)))
+    runs = {}
+    for adapt in (False, True):
+        for kind in ("modal", "dense"):
+            r = Regulator(D.coefficients(strut, kind), "float64")
+            r.adapt = adapt
+            runs[kind, adapt] = _drive(r, ys)
+    # The linear part (theta fixed): the same transfer function, to rounding.
+    ud = runs["dense", False]
+    np.testing.assert_allclose(runs["modal", False], ud, rtol=0, atol=1e-9 * np.max(np.abs(ud)))
+    # Adapting: the RLS is a sensitive recursion and carries the realizations' different
+    # rounding on (measured 1.6e-7 of the peak), so a looser bound; a real difference in the
+    # blocks would show at the percent level.
+    ud = runs["dense", True]
+    np.testing.assert_allclose(runs["modal", True], ud, rtol=0, atol=1e-6 * np.max(np.abs(ud)))
+    assert np.max(np.abs(runs["modal", True] - runs["modal", False])) > 1e-2 * np.max(np.abs(ud))
 
 
 def test_noise_free_run_converges_to_theta_star():
