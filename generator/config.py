@@ -124,6 +124,8 @@ SCHEMA = {
     },
     "adaptation": {
         "forgetting": (_num(0, 1, lo_open=True), 0.99),
+        "forgetting_min": (_num(0, 1, lo_open=True), None),
+        "forgetting_window_s": (_num(0, lo_open=True), 0.005),
         "p0": (_num(0, lo_open=True), 1000.0),
         "d_max": (_num(0, lo_open=True, auto=True), AUTO),
         "theta0": (_choice("zero", "star"), "zero"),

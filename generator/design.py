@@ -45,6 +45,7 @@ class Design:
     reg_rows: np.ndarray = None    # fictitious regressors, one per row (docs/design.md)
     reg_targets: np.ndarray = None
     reg_period: int = 0            # one fictitious measurement every reg_period updates; 0 = none
+    vf: dict = None                # variable forgetting (docs/design.md); None = constant lambda
 
     @property
     def G(self):
@@ -160,8 +161,24 @@ def build(cfg, base=".", file=None, plant=None):
         ylim = cfg["simulation"]["adc_full_scale"]
     rows = targets = None
     period = 0
+    sigma = cfg["simulation"]["noise_std"] if a["noise_std"] == cfgmod.AUTO else a["noise_std"]
+    vf = None
+    if a["forgetting_min"] is not None:
+        if a["forgetting_min"] > a["forgetting"]:
+            raise YkgenError(f"must not exceed adaptation.forgetting ({a['forgetting']:g}), got "
+                             f"{a['forgetting_min']:g}", file, "adaptation.forgetting_min")
+        if not sigma > 0:
+            raise YkgenError("variable forgetting needs the measurement noise level: set adaptation.noise_std "
+                             "(or simulation.noise_std), or leave adaptation.forgetting_min out", file,
+                             "adaptation.noise_std")
+        n_win = a["forgetting_window_s"] * pl.fs
+        if n_win < 1.0:
+            raise YkgenError(f"shorter than one sample ({1e3 / pl.fs:g} ms)", file, "adaptation.forgetting_window_s")
+        # 1/lambda_k = 1 + (1 - lambda) s_k / sigma^2 within [1/lambda, 1/lambda_min]: to first
+        # order lambda_k = 1 - (1 - lambda) s_k / sigma^2, and no division at run time
+        vf = {"inv_lambda_min": 1.0 / a["forgetting_min"], "a": 1.0 / n_win,
+              "g": (1.0 - a["forgetting"]) / sigma ** 2, "s0": sigma ** 2}
     if a["regularization"] > 0:
-        sigma = cfg["simulation"]["noise_std"] if a["noise_std"] == cfgmod.AUTO else a["noise_std"]
         if not sigma > 0:
             raise YkgenError("the regularizer needs the measurement noise level: set adaptation.noise_std "
                              "(or simulation.noise_std), or adaptation.regularization = 0", file,
@@ -180,7 +197,7 @@ def build(cfg, base=".", file=None, plant=None):
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
-                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period)
+                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf)
 
 
 def default_tones(pl):
@@ -243,4 +260,5 @@ def coefficients(d, realization=None):
         "reg_period": d.reg_period,
         "reg_rows": d.reg_rows if d.reg_period else np.zeros((0, d.basis.n_q)),
         "reg_targets": d.reg_targets if d.reg_period else np.zeros(0),
+        "vf": d.vf,
     }

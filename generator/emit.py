@@ -50,7 +50,7 @@ def rounded(coeffs, precision):
     def r(x):
         if isinstance(x, dict):
             return {k: r(v) for k, v in x.items()}
-        if isinstance(x, str) or isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+        if x is None or isinstance(x, str) or isinstance(x, (int, np.integer)) and not isinstance(x, bool):
             return x
         a = np.asarray(x, dtype=np.float64)
         return a.astype(t).astype(np.float64)
@@ -183,6 +183,11 @@ def render(design, precision=None):
         consts += [{"name": k, "value": literal(v, precision)} for k, v in
                    (("kb", b["kautz_b"]), ("kc", b["kautz_c"]), ("ka1", b["kautz_a1"]),
                     ("kmc", -b["kautz_c"]), ("kg0", b["kautz_g0"]), ("kg1", b["kautz_g1"]))]
+    vf = c.get("vf")
+    if vf:
+        consts += [{"name": k, "value": literal(vf[v], precision)} for k, v in
+                   (("vf_a", "a"), ("vf_g", "g"), ("inv_lambda_min", "inv_lambda_min"))]
+    vf_s0 = literal(vf["s0"] if vf else 0.0, precision)
     reg_period = int(c.get("reg_period", 0))
     if reg_period:
         arrays.append(_arr("reg_rows", c["reg_rows"], precision))
@@ -195,7 +200,7 @@ def render(design, precision=None):
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
                tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
-               reg_period=reg_period)
+               reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0)
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False)
     files = {
@@ -215,7 +220,7 @@ def memory(ctx, arrays, consts):
     nine 32-bit words) and the coefficient data."""
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
-    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 4)
+    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 5)
     ints = 9 * 4  # head_r, head_v, status, adapt, the three counters, hold, phase
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff"])
@@ -250,7 +255,8 @@ def flop_count(c):
              + 2 + dot(nq) + ud + 2 * nq   # e0, e~, U-D, theta
              + lin(c["fz"], NF, 1) + 2 * bank_adv
              + 2 * lin(c["t12"], NT, 1) + lin(c["observer"], N, 2)
-             + dot(NF) + dot(nq) + dot(N) + 1 + 2)  # prepare
+             + dot(NF) + dot(nq) + dot(N) + 1 + 2   # prepare
+             + (6 if c.get("vf") else 0))  # variable forgetting: power 4, 1/lambda 2
     return int(total)
 
 

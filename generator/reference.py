@@ -199,6 +199,13 @@ class Regulator:
         self.reg_rows = np.asarray(c.get("reg_rows", np.zeros((0, 0))), t)
         self.reg_targets = np.asarray(c.get("reg_targets", np.zeros(0)), t)
         self.theta0 = arr("theta0")
+        vf = c.get("vf")
+        self.vf = vf is not None
+        if self.vf:
+            self.vf_a, self.vf_g = t(vf["a"]), t(vf["g"])
+            self.inv_lambda_min, self.vf_s0 = t(vf["inv_lambda_min"]), t(vf["s0"])
+        else:
+            self.vf_s0 = t(0.0)
         self.n_q = int(c["basis"]["n_q"])
         self.adapt = True
         self.reset_state()
@@ -213,6 +220,7 @@ class Regulator:
         self.bank_v = Bank(self.bank_c, t)
         self.reset_adaptation()
         self.eps = t(0.0)
+        self.vf_s = self.vf_s0
         self.status = 0
         self.n_invalid = 0
         self.n_saturated = 0
@@ -269,6 +277,8 @@ class Regulator:
             self.xh = self.obs.advance(self.xh, [(self.obs_B, self.u), (self.obs_L, self.t(0.0))])
             self.u = self.t(0.0)
             return
+        if self.vf:
+            self.vf_s = self.vf_s + self.vf_a * (y * y - self.vf_s)
         # 1. innovation
         eps = y - seq_dot(self.obs_C, self.xh)
         self.eps = eps
@@ -291,7 +301,18 @@ class Regulator:
             if self.reg_period:
                 self.phase = self.phase + 1 if self.phase + 1 < self.reg_period * self.n_q else 0
             et = e0 - seq_dot(self.theta, phi)
-            K = bierman_update(self.U, self.D, list(phi), self.inv_lambda, self.d_max)
+            inv_lambda = self.inv_lambda
+            if self.vf:
+                # variable forgetting: the short-term power of the a-priori error (data updates
+                # only) against the design noise level shortens the memory after a change
+                # (docs/design.md, "Variable forgetting")
+                t = self.t
+                inv_lambda = t(1.0) + self.vf_s * self.vf_g
+                if inv_lambda < self.inv_lambda:
+                    inv_lambda = self.inv_lambda
+                if inv_lambda > self.inv_lambda_min:
+                    inv_lambda = self.inv_lambda_min
+            K = bierman_update(self.U, self.D, list(phi), inv_lambda, self.d_max)
             self.theta = self.theta + np.array(K, self.t) * et
             # theta beyond its design-time bound (or NaN): restart the adaptation
             if not np.all((self.theta >= -self.theta_max) & (self.theta <= self.theta_max)):
@@ -319,6 +340,7 @@ class Regulator:
             "bank_r": self.bank_r.state(), "bank_v": self.bank_v.state(),
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
+            "vf_s": np.array([self.vf_s], t),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                                 self.phase], np.uint32),
         }

@@ -53,7 +53,7 @@ typedef struct {{
     {R} xh[{dm['N']}]; {R} xv[{dm['NT']}]; {R} xc[{dm['NT']}]; {R} xf[{dm['NF']}];
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
-    {R} r; {R} p_r; {R} yq; {R} u; int head_r; int head_v; uint32_t status; int adapt;
+    {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
 }} {name}_t;
 void {name}_init({name}_t *s);
@@ -156,14 +156,14 @@ def _hexbits(x):
 
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
-LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u")
+LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s")
 
 
 def state_sizes(dm):
     """Elements of each LAYOUT field, from the header's dimensions."""
     return {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
             "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
-            "r": 1, "p_r": 1, "yq": 1, "u": 1}
+            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1}
 
 
 class Lockstep:

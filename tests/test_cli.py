@@ -116,6 +116,11 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[youla]\nkautz_damping = 1.0"), ["youla.kautz_damping", "< 1"]),
     (BASE.format(plant='example = "strut"', extra="[simulation]\nnoise_std = 0.0"), ["adaptation.noise_std", "noise level"]),
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nregularization = -1.0"), ["adaptation.regularization", ">= 0"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.995"), ["adaptation.forgetting_min", "must not exceed"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.95\nforgetting_window_s = 0.0001"),
+     ["adaptation.forgetting_window_s", "shorter than one sample"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.95\nregularization = 0.0\n[simulation]\nnoise_std = 0.0"),
+     ["adaptation.noise_std", "variable forgetting needs"]),
 ]
 
 

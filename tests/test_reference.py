@@ -103,7 +103,8 @@ def test_noise_free_run_converges_to_theta_star():
     d = D.load_design("strut", {"youla.n_q": 6, "youla.tones_hz": [35.0, 70.0, 105.0],
                                 "simulation.noise_std": 0.0, "simulation.adc_bits": 0,
                                 "simulation.dac_bits": 0, "precision": "float64",
-                                "adaptation.regularization": 0.0})  # the paper's plain RLS
+                                "adaptation.regularization": 0.0,
+                                "adaptation.forgetting_min": None})  # the paper's plain RLS
     sc = S.scenario(d, "case1")
     sc.segment_s = 8.0
     r = S.run(d, sc)
@@ -167,3 +168,43 @@ def test_regularizer_step_is_an_rls_step_on_the_prior_row_and_ignores_the_data(s
     assert np.array_equal(regs[0].theta, regs[1].theta)
     np.testing.assert_allclose(regs[0].theta, theta_expected, rtol=1e-9, atol=1e-12)
     assert regs[0].phase == m
+
+
+def test_variable_forgetting_power_and_law(monkeypatch):
+    """The strut's variable forgetting: the residual's short-term power follows its recursion
+    and each update's 1/lambda its law (an independent oracle: float64 rounded to binary32
+    after every operation); lambda_min = lambda reproduces constant forgetting bit for bit."""
+    import ykgen.reference as refmod
+    d = D.load_design("strut")
+    assert d.vf is not None and d.forgetting == 0.99
+    ys = np.random.default_rng(7).standard_normal(600) * 0.002
+    ys[300:340] *= 40.0                     # a change: the residual 32 dB above the noise
+    used = []
+    real_update = refmod.bierman_update
+    monkeypatch.setattr(refmod, "bierman_update", lambda U, Dd, phi, inv, dmax: (used.append(inv), real_update(U, Dd, phi, inv, dmax))[1])
+    reg = Regulator(D.coefficients(d), "float32")
+    a, g = float(np.float32(d.vf["a"])), float(np.float32(d.vf["g"]))
+    lo, hi = float(np.float32(1 / d.forgetting)), float(np.float32(d.vf["inv_lambda_min"]))
+    s_oracle = float(np.float32(d.vf["s0"]))
+    expect = []
+    for y in ys:
+        y32 = float(np.float32(y))
+        s_oracle = _f32(s_oracle + _f32(a * _f32(_f32(y32 * y32) - s_oracle)))
+        n = len(used)
+        reg.update(y)
+        assert bits(reg.state()["vf_s"][0]) == bits(np.float32(s_oracle))
+        if len(used) > n:                   # this sample adapted
+            expect.append(min(max(_f32(1.0 + _f32(s_oracle * g)), lo), hi))
+    assert len(used) == len(expect) > 400
+    assert [bits(np.float32(u)) for u in used] == [bits(np.float32(e)) for e in expect]
+    assert max(expect) == hi and expect.count(lo) > 200   # both clips are reached
+    # lambda_min = lambda: the clip makes every update use 1/lambda, the same bits as without
+    same = D.load_design("strut", {"adaptation.forgetting_min": 0.99})
+    const = D.load_design("strut", {"adaptation.forgetting_min": None})
+    assert const.vf is None
+    runs = {}
+    for key, dd in (("same", same), ("const", const), ("vf", d)):
+        r = Regulator(D.coefficients(dd), "float32")
+        runs[key] = np.array([(r.update(y), r.theta.copy())[1] for y in ys])
+    assert np.array_equal(bits(runs["same"]), bits(runs["const"]))
+    assert not np.array_equal(bits(runs["vf"]), bits(runs["const"]))
