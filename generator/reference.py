@@ -303,9 +303,9 @@ class Regulator:
             et = e0 - seq_dot(self.theta, phi)
             inv_lambda = self.inv_lambda
             if self.vf:
-                # variable forgetting: the short-term power of the a-priori error (data updates
-                # only) against the design noise level shortens the memory after a change
-                # (docs/design.md, "Variable forgetting")
+                # variable forgetting: the residual's short-term power (vf_s, updated on every
+                # valid measurement) against the design noise level shortens the memory after a
+                # change (docs/design.md, "Variable forgetting")
                 t = self.t
                 inv_lambda = t(1.0) + self.vf_s * self.vf_g
                 if inv_lambda < self.inv_lambda:

@@ -55,8 +55,9 @@ def test_prescribed_degree_of_stability(strut):
     assert np.max(np.abs(np.linalg.eigvals(c.Atil - np.outer(c.Lp, c.Ctil)))) <= np.exp(-dt / tau_o) + 1e-12
     plain = D.load_design("strut", {"central.regulator_time_constant_s": None,
                                      "central.observer_time_constant_s": None})
-    assert np.max(np.abs(np.linalg.eigvals(plain.G.A))) > np.exp(-dt / 2.5)
-    assert np.max(np.abs(np.linalg.eigvals(plain.central.Atil + np.outer(plain.central.Btil, plain.central.F)))) > np.exp(-dt / 2.5)
+    pc = plain.central
+    assert np.max(np.abs(np.linalg.eigvals(pc.Atil + np.outer(pc.Btil, pc.F)))) > np.exp(-dt / 2.5)
+    assert np.max(np.abs(np.linalg.eigvals(pc.Atil - np.outer(pc.Lp, pc.Ctil)))) > np.exp(-dt / 2.5)
 
 
 def test_t22_is_zero_and_t12_is_order_n(strut, gipsa):

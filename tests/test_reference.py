@@ -177,6 +177,9 @@ def test_variable_forgetting_power_and_law(monkeypatch):
     import ykgen.reference as refmod
     d = D.load_design("strut")
     assert d.vf is not None and d.forgetting == 0.99
+    # the design-time constants from the example file's figures: 5 ms at 2 kHz, sigma 0.002
+    assert d.vf["a"] == 1 / 10.0 and d.vf["s0"] == 0.002 ** 2
+    assert np.isclose(d.vf["g"], 0.01 / 0.002 ** 2, rtol=1e-12) and np.isclose(d.vf["inv_lambda_min"], 1 / 0.95)
     ys = np.random.default_rng(7).standard_normal(600) * 0.002
     ys[300:340] *= 40.0                     # a change: the residual 32 dB above the noise
     used = []
