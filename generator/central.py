@@ -81,6 +81,11 @@ def check_plant(ss, file=None):
                          "(|z| >= 1) does not appear in the measurement", file)
 
 
+def _radius(time_constant_s, dt):
+    """alpha = exp(-T/tau) of a prescribed degree of stability; 1 (none) without a tau."""
+    return 1.0 if time_constant_s is None else float(np.exp(-dt / time_constant_s))
+
+
 def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weight=1.0,
                    band_snr=100.0, input_noise_snr=1.0, observer_time_constant_s=None,
                    regulator_time_constant_s=None):
@@ -113,7 +118,7 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # puts every pole of A + B F inside |z| = alpha. It is what damps a slow, lightly damped
         # mode (the strut's rope pendulum) that the plain LQR leaves alone because it costs
         # nothing in the weighted output.
-        a_r = 1.0 if regulator_time_constant_s is None else float(np.exp(-dt / regulator_time_constant_s))
+        a_r = _radius(regulator_time_constant_s, dt)
         K, _, _ = control.dlqr(Atil / a_r, Btil.reshape(-1, 1) / a_r, Qx, np.array([[rho]]), method="scipy")
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the LQR Riccati equation has no stabilizing solution ({e})") from None
@@ -133,13 +138,12 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # A prescribed degree of stability: the Kalman gain of the model scaled by 1/alpha puts
         # every observer pole inside |z| = alpha, so that no observer transient outlives the
         # time constant, however weakly the mode shows in the measurement.
-        alpha = 1.0 if observer_time_constant_s is None else float(np.exp(-dt / observer_time_constant_s))
+        alpha = _radius(observer_time_constant_s, dt)
         Ls, _, _ = control.dlqe(Atil / alpha, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]), method="scipy")
-        Lp = alpha * np.asarray(Ls)
+        Lp = alpha * np.asarray(Ls).ravel()
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
                          "may be too close to the unit circle") from None
-    Lp = np.asarray(Lp).ravel()
     weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax, alpha_regulator=a_r, alpha_observer=alpha)
     return Central(Atil, Btil, Ctil, F, Lp, n, ref, f_b, weights)
 

@@ -306,8 +306,7 @@ class Regulator:
                 # variable forgetting: the residual's short-term power (vf_s, updated on every
                 # valid measurement) against the design noise level shortens the memory after a
                 # change (docs/design.md, "Variable forgetting")
-                t = self.t
-                inv_lambda = t(1.0) + self.vf_s * self.vf_g
+                inv_lambda = self.t(1.0) + self.vf_s * self.vf_g
                 if inv_lambda < self.inv_lambda:
                     inv_lambda = self.inv_lambda
                 if inv_lambda > self.inv_lambda_min:
