@@ -1,68 +1,120 @@
 """The benchmark-grade specification of issue 5 on a design (default: the built-in GIPSA
-example), measured in simulation and printed as a table; asserts nothing.
+example), measured in simulation and printed as tables; asserts nothing.
 
-For one, two and three simultaneous tones across 50-95 Hz, constant and with step changes of
-frequency (tone sets beyond the design's own tones): every tone suppressed by >= 40 dB in the
-PSD, amplification elsewhere <= 6 / 7 / 9 dB, steady state within 2 s of a change (the
-response time of docs/simulation.md); and the adaptive loop on true plants whose modal
-frequencies are 10 % below and above the model's.
+1. For one, two and three simultaneous tones across 50-95 Hz, constant and with step changes
+   of frequency (tone sets beyond the design's own tones): every tone suppressed by >= 40 dB
+   in the PSD, amplification elsewhere <= 6 / 7 / 9 dB, steady state within 2 s of a change
+   (the response time of docs/simulation.md). The limits and the measurement windows are in
+   ykgen/spec.py.
+2. The adaptive loop on true plants that differ from the design model: every modal frequency
+   scaled (poles, and the zeros with them), every modal damping scaled. A run is stable when
+   over its last 2 s the regulator still attenuates, its command is inside the actuator's
+   range, and the loop with theta frozen at any of its values there has every pole inside
+   the unit circle (ykgen/spec.py); the tolerance printed is the range around the model
+   within which every tone sequence tried is stable.
 
     python benchmarks/bench_gipsa_spec.py [DESIGN] [--segment-seconds S] [--precision P]
+        [--seed N] [--set KEY=VALUE ...] [--no-robustness]
+
+--set overrides one design-file key (dotted, a TOML value), as a what-if on the design.
 """
 import argparse
-import copy
+import time
+import tomllib
 from concurrent.futures import ProcessPoolExecutor
 
-from ykgen import design as D, simulate as S
+from ykgen import design as D, spec
 
 ONE = [[50.0], [62.0], [75.0], [88.0], [95.0]]
 TWO = [[50.0, 70.0], [60.0, 80.0], [75.0, 95.0], [55.0, 60.0]]
 THREE = [[50.0, 70.0, 90.0], [55.0, 65.0, 85.0], [60.0, 75.0, 95.0]]
 STEPS = [[[50.0], [70.0], [95.0]], [[55.0, 80.0], [60.0, 90.0]], [[50.0, 65.0, 80.0], [60.0, 75.0, 95.0]]]
-AMPLIFICATION_LIMIT_DB = {1: 6.0, 2: 7.0, 3: 9.0}
-SUPPRESSION_DB = 40.0
-RESPONSE_S = 2.0
-SHIFTS = (0.9, 1.1)
+# the perturbed-plant runs: a step sequence each, covering the band's edges
+ROBUST = [[[55.0, 80.0], [60.0, 90.0]], [[50.0], [70.0], [95.0]], [[60.0, 75.0, 95.0]], [[50.0, 65.0, 80.0]]]
+FREQUENCY_SCALES = (0.96, 0.97, 0.98, 0.99, 1.01, 1.02, 1.03)
+DAMPING_SCALES = (0.3, 0.5, 0.7, 1.5, 2.0, 3.0)
+ROBUST_SEGMENT_S = 6.0
 
 
 def _run(args):
-    spec, segments, segment_s, precision, shift = args
-    d = D.load_design(spec)
-    sc = copy.copy(S.scenario(d, "case1"))
-    sc.name, sc.segments, sc.segment_s = "spec", segments, segment_s
-    sc.settle_s = min(3.0, segment_s / 2)
-    sc.plant_frequency_scale = shift
-    return segments, shift, S.run(d, sc, precision).metrics["segments"]
+    name, overrides, segments, segment_s, precision, fs, ds = args
+    d = D.load_design(name, overrides)
+    segs, stab = spec.run(d, segments, segment_s, precision, fs, ds)
+    return segments, fs, ds, segs, stab["stable"], stab["frozen_radius"]
+
+
+def _tolerance(results, scales, index):
+    """The widest [lo, hi] around 1 with every sequence stable at every scale inside it."""
+    ok = {s: all(r[4] for r in results if r[index] == s) for s in scales}
+    lo = hi = 1.0
+    for s in sorted((s for s in scales if s < 1), reverse=True):
+        if not ok[s]:
+            break
+        lo = s
+    for s in sorted(s for s in scales if s > 1):
+        if not ok[s]:
+            break
+        hi = s
+    return lo, hi, ok
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("design", nargs="?", default="gipsa")
-    ap.add_argument("--segment-seconds", type=float, default=6.0)
+    ap.add_argument("--segment-seconds", type=float, default=spec.SEGMENT_S)
     ap.add_argument("--precision", default="float32", choices=("float32", "float64"))
+    ap.add_argument("--seed", type=int, help="simulation.seed (the noise realization)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--no-robustness", action="store_true", help="skip the perturbed-plant runs")
     a = ap.parse_args(argv)
-    jobs = [(a.design, [t], a.segment_seconds, a.precision, 1.0) for t in ONE + TWO + THREE]
-    jobs += [(a.design, st, a.segment_seconds, a.precision, 1.0) for st in STEPS]
-    jobs += [(a.design, st, a.segment_seconds, a.precision, s) for st in STEPS[1:2] for s in SHIFTS]
+    ov = {}
+    for kv in a.set:
+        key, _, value = kv.partition("=")
+        ov[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+    if a.seed is not None:
+        ov["simulation.seed"] = a.seed
+    t0 = time.perf_counter()
+    jobs = [(a.design, ov, [t], a.segment_seconds, a.precision, 1.0, 1.0) for t in ONE + TWO + THREE]
+    jobs += [(a.design, ov, st, a.segment_seconds, a.precision, 1.0, 1.0) for st in STEPS]
+    rob = []
+    if not a.no_robustness:
+        rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0) for st in ROBUST for fs in FREQUENCY_SCALES]
+        rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds) for st in ROBUST for ds in DAMPING_SCALES]
     with ProcessPoolExecutor(2) as pool:
-        results = list(pool.map(_run, jobs))
-    print(f"design {a.design}, {a.precision}, {a.segment_seconds:g} s a segment; limits: tones >= "
-          f"{SUPPRESSION_DB:g} dB, amplification <= 6 / 7 / 9 dB (1 / 2 / 3 tones), response <= {RESPONSE_S:g} s")
-    print("| tones (Hz) | plant | min tone suppression | max amplification | response | meets |")
-    print("|---|---|---|---|---|---|")
+        results = list(pool.map(_run, jobs + rob))
+    nominal, perturbed = results[:len(jobs)], results[len(jobs):]
+    extra = "".join(f", {k} = {v}" for k, v in ov.items())
+    print(f"design {a.design}{extra}, {a.precision}, {a.segment_seconds:g} s a segment, PSD from "
+          f"{spec.SETTLE_S:g} s after each change; limits: tones >= {spec.SUPPRESSION_DB:g} dB, amplification "
+          f"<= 6 / 7 / 9 dB (1 / 2 / 3 tones), response <= {spec.RESPONSE_S:g} s")
+    print("| tones (Hz) | min tone suppression | max amplification | response | meets |")
+    print("|---|---|---|---|---|")
     met = total = 0
-    for segments, shift, segs in results:
+    for segments, _, _, segs, _, _ in nominal:
         for i, (tones, m) in enumerate(zip(segments, segs)):
-            ok = (m["min_tone_suppression_db"] >= SUPPRESSION_DB
-                  and m["max_amplification_db"] <= AMPLIFICATION_LIMIT_DB[len(tones)]
-                  and m["response_time_s"] <= RESPONSE_S)
-            met += ok
+            bad = spec.verdict(m)
+            met += not bad
             total += 1
             step = " (after a step)" if i else ""
-            print(f"| {', '.join(f'{t:g}' for t in tones)}{step} | x{shift:g} | {m['min_tone_suppression_db']:.1f} dB | "
-                  f"{m['max_amplification_db']:.1f} dB at {m['max_amplification_hz']:.0f} Hz | {m['response_time_s']:.3f} s | "
-                  f"{'yes' if ok else 'no'} |")
+            print(f"| {', '.join(f'{t:g}' for t in tones)}{step} | {m['min_tone_suppression_db']:.1f} dB | "
+                  f"{m['max_amplification_db']:.1f} dB at {m['max_amplification_hz']:.0f} Hz | "
+                  f"{m['response_time_s']:.3f} s | {'yes' if not bad else 'no: ' + '; '.join(bad)} |")
     print(f"{met} of {total} segments meet every limit")
+    if perturbed:
+        print(f"\nperturbed true plant, {ROBUST_SEGMENT_S:g} s a segment: stable or not per tone sequence, and in brackets the largest |pole| of the loop with theta frozen over the last 2 s")
+        seqs = [" -> ".join("/".join(f"{t:g}" for t in seg) for seg in st) for st in ROBUST]
+        print("| perturbation | " + " | ".join(seqs) + " |")
+        print("|---|" + "---|" * len(seqs))
+        for label, index, scales in (("frequency", 1, FREQUENCY_SCALES), ("damping", 2, DAMPING_SCALES)):
+            for s in scales:
+                row = [r for r in perturbed if r[index] == s and r[3 - index] == 1.0]
+                marks = [f"{'stable' if r[4] else 'unstable'} ({r[5]:.4f})" for r in row]
+                print(f"| {label} x{s:g} | " + " | ".join(marks) + " |")
+        flo, fhi, _ = _tolerance([r for r in perturbed if r[2] == 1.0], FREQUENCY_SCALES, 1)
+        dlo, dhi, _ = _tolerance([r for r in perturbed if r[1] == 1.0], DAMPING_SCALES, 2)
+        print(f"stable for every sequence with the modal frequencies scaled by x{flo:g} to x{fhi:g} "
+              f"and the modal dampings by x{dlo:g} to x{dhi:g} (of the scales tried)")
+    print(f"({time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -154,11 +154,12 @@ SCHEMA = {
         "dac_full_scale": (_num(0, lo_open=True), 10.0),
         "seed": (_num(0, integer=True), 1),
         "plant_frequency_scale": (_num(0, lo_open=True), 1.0),
+        "plant_damping_scale": (_num(0, lo_open=True), 1.0),
     },
 }
 
 SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std", "faults",
-                 "plant_frequency_scale"}
+                 "plant_frequency_scale", "plant_damping_scale"}
 FAULT_KEYS = {"kind": True, "start_s": True, "duration_s": True, "value": False, "period": False}
 FAULT_KINDS = ("nan", "stuck", "spike", "burst", "silence")
 
@@ -212,8 +213,9 @@ def validate(raw, file=None):
             for k in ("amplitude", "noise_std"):
                 if k in s:
                     _num(0)(s[k], f"{key}.{k}")
-            if "plant_frequency_scale" in s:
-                _num(0.1, 10)(s["plant_frequency_scale"], f"{key}.plant_frequency_scale")
+            for k in ("plant_frequency_scale", "plant_damping_scale"):
+                if k in s:
+                    _num(0.1, 10)(s[k], f"{key}.{k}")
             s = dict(s)
             s["faults"] = _faults(s.get("faults", []), file, f"{key}.faults")
             n_seg = len(segs)

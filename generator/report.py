@@ -384,6 +384,28 @@ def _umask():
     return m
 
 
+TOLERANCE_SCALES = (("frequency", (0.9, 0.95, 0.98, 0.99, 1.01, 1.02, 1.05, 1.1)),
+                    ("damping", (0.3, 0.5, 2.0, 3.0)))
+
+
+def _tolerance_table(d, theta, doc):
+    from .plant import perturbed
+    from .youla import frozen_loop_radius
+
+    rows, rec = [], []
+    zero = np.zeros(d.basis.n_q)
+    for kind, scales in TOLERANCE_SCALES:
+        for s in scales:
+            G = perturbed(d.G, s, 1.0) if kind == "frequency" else perturbed(d.G, 1.0, s)
+            r0 = frozen_loop_radius(G, d.central, d.basis, d.Fz, zero)
+            r1 = frozen_loop_radius(G, d.central, d.basis, d.Fz, np.asarray(theta, float))
+            rec.append({"perturbation": kind, "scale": s, "central_radius": r0, "converged_radius": r1})
+            rows.append([f"{kind} x{s:g}", f"{r0:.5f}{'' if r0 < 1 else ' (unstable)'}",
+                         f"{r1:.5f}{'' if r1 < 1 else ' (unstable)'}"])
+    doc["tolerance"] = rec
+    return _table(["true plant", "central loop", "theta frozen, converged"], rows)
+
+
 def _build(d, out, segment_s, prog, bases, hinf):
     sections = []   # (title, [items]); an item is ("p", text) | ("img", file, caption) | ("table", t)
     doc = {"design": d.name, "plant": d.plant.name, "sample_rate_hz": d.plant.fs, "precision": d.precision,
@@ -439,7 +461,13 @@ def _build(d, out, segment_s, prog, bases, hinf):
                            fmt(mg0["phase_margin_deg"], " deg")],
                           ["adaptive, converged", f"{mg1['sensitivity_peak_db']:.2f} dB",
                            f"{mg1['sensitivity_peak_hz']:.0f} Hz", f"{mg1['modulus_margin']:.3f}",
-                           fmt(mg1["gain_margin_db"], " dB"), fmt(mg1["phase_margin_deg"], " deg")]]))]))
+                           fmt(mg1["gain_margin_db"], " dB"), fmt(mg1["phase_margin_deg"], " deg")]])),
+        ("p", "Model tolerance: the largest pole radius of each loop on true plants whose modal frequencies or "
+              "dampings are scaled (the simulator's perturbation), the central loop alone (Q = 0) and the loop "
+              "with theta frozen at its converged value (youla.frozen_loop_radius). Below 1: stable. The "
+              "adaptive loop's theta moves with the disturbance, so benchmarks/bench_gipsa_spec.py judges "
+              "whole runs; this table is the linear picture at one theta."),
+        ("table", _tolerance_table(d, theta_conv, doc))]))
 
     for name, r in runs.items():
         _fig_time(r, out / f"{name}_time.png", f"{name}: residual")

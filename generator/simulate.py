@@ -44,6 +44,7 @@ class Scenario:
     description: str = ""
     faults: list = field(default_factory=list)
     twin_segments: bool = False   # judge each change against a run that had the new tones all along
+    plant_damping_scale: float = 1.0
 
     @property
     def duration_s(self):
@@ -143,10 +144,12 @@ def scenario(design, name):
         faults = [Fault(**f) for f in u.get("faults", [])]
         twins = False
         scale = float(u.get("plant_frequency_scale", s["plant_frequency_scale"]))
+        damping = float(u.get("plant_damping_scale", s["plant_damping_scale"]))
     elif name in BUILTIN:
         segs, seg_s, desc = BUILTIN[name]
         amp, noise, settle = s["tone_amplitude"], s["noise_std"], 2.0
         faults, scale, twins = [], s["plant_frequency_scale"], False
+        damping = s["plant_damping_scale"]
     elif name in FAULTS:
         segs, dur, faults, scale, desc = FAULTS[name]
         seg_s = dur / len(segs)
@@ -155,6 +158,7 @@ def scenario(design, name):
         faults = [Fault(f.kind, f.start_s, f.duration_s, f.value, max(1, round(0.025 * design.plant.fs)))
                   if f.kind == "spike" else f for f in faults]
         twins = len(segs) > 1
+        damping = s["plant_damping_scale"]
     else:
         raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design, True))}")
     nyq = 0.5 * design.plant.fs
@@ -168,7 +172,7 @@ def scenario(design, name):
                              f"scenario's end ({seg_s * len(segs):g} s)")
     return Scenario(name, segs, seg_s, amp, s["amplitude_at"], noise, settle, s["seed"],
                     s["adc_bits"], s["adc_full_scale"], s["dac_bits"], s["dac_full_scale"],
-                    scale, desc, faults, twins)
+                    scale, desc, faults, twins, damping)
 
 
 def disturbance(design, sc):
@@ -190,7 +194,7 @@ def disturbance(design, sc):
             src[i * n_seg:(i + 1) * n_seg] += amp * np.sin(2 * np.pi * f * (k + i * n_seg) / fs + ph)
     if pl.primary is None:
         return src
-    return filter_ss(perturbed(pl.primary, sc.plant_frequency_scale), src)
+    return filter_ss(perturbed(pl.primary, sc.plant_frequency_scale, sc.plant_damping_scale), src)
 
 
 def filter_ss(ss, u):
@@ -248,7 +252,7 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
             wd[a:b] = 0.0
     sensor = [(f, a, b) for f, a, b in windows if f.kind in ("nan", "stuck", "spike")]
     held = 0.0
-    G = perturbed(design.G, sc.plant_frequency_scale)
+    G = perturbed(design.G, sc.plant_frequency_scale, sc.plant_damping_scale)
     A, B, C = G.A, G.B, G.C
     x = np.zeros(G.n)
     e = np.empty(n)

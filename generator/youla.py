@@ -170,3 +170,81 @@ def noise_prior(G, central, basis, Fz, n_freq=4096):
     R = (V.conj().T @ V).real / n_freq
     r = (V.conj().T @ T11).real / n_freq
     return 0.5 * (R + R.T), -np.linalg.solve(R, r)
+
+
+
+def _block(num, den):
+    """A low-order SISO filter (num, den in descending powers of z) as (A, B, C, D) arrays.
+    scipy's tf2ss, not python-control's: that one switches to slycot when it is installed."""
+    A, B, C, D = scipy.signal.tf2ss(num, den)
+    return A, B.ravel(), C.ravel(), float(D.item())
+
+
+class _Chain:
+    """Signals made from one input by a network of small filters, as one state space: each
+    signal is C x + D u. Built block by block, so that no high-order polynomial is formed (a
+    bank's repeated poles make canonical forms useless in floating point)."""
+
+    def __init__(self, A, B, C, D):
+        self.A, self.B = np.atleast_2d(A), np.asarray(B, float).reshape(-1)
+        self.signals = [(np.asarray(C, float).reshape(-1), float(D))]
+
+    def filter(self, j, block):
+        Ah, Bh, Ch, Dh = block
+        Cj, Dj = self.signals[j]
+        n, nh = self.A.shape[0], Ah.shape[0]
+        A = np.zeros((n + nh, n + nh))
+        A[:n, :n], A[n:, :n], A[n:, n:] = self.A, np.outer(Bh, Cj), Ah
+        self.A, self.B = A, np.concatenate([self.B, Bh * Dj])
+        self.signals = [(np.concatenate([c, np.zeros(nh)]), d) for c, d in self.signals]
+        self.signals.append((np.concatenate([Dh * Cj, Ch]), Dh * Dj))
+        return len(self.signals) - 1
+
+
+def q_state_space(basis, Fz, theta):
+    """Q(z) = sum theta_q beta_q(z) F(z) as (A, B, C, D): F, then the basis bank."""
+    ch = _Chain(Fz.A, Fz.B, Fz.C, 0.0)
+    out = []
+    if basis.kind == "kautz":
+        b, c = basis.kautz_b, basis.kautz_c
+        den = [1.0, b * (c - 1), -c]
+        even = _block(np.sqrt(1 - c * c) * np.array([1.0, -b, 0.0]), den)
+        odd = _block(np.sqrt((1 - c * c) * (1 - b * b)) * np.array([0.0, 1.0, 0.0]), den)
+        ap = _block([-c, b * (c - 1), 1.0], den)
+        sig = 0
+        for k in range(basis.n_q // 2):
+            out += [ch.filter(sig, even), ch.filter(sig, odd)]
+            if k + 1 < basis.n_q // 2:
+                sig = ch.filter(sig, ap)
+    elif basis.kind == "laguerre":
+        a = basis.pole
+        out.append(ch.filter(0, _block([np.sqrt(1 - a * a), 0.0], [1.0, -a])))
+        for _ in range(basis.n_q - 1):
+            out.append(ch.filter(out[-1], _block([-a, 1.0], [1.0, -a])))
+    else:
+        out.append(0)
+        delay = np.zeros(basis.spacing + 1)
+        delay[0] = 1.0
+        for _ in range(basis.n_q - 1):
+            out.append(ch.filter(out[-1], _block([1.0], delay)))
+    th = np.asarray(theta, float)
+    C = sum(t * ch.signals[j][0] for t, j in zip(th, out))
+    D = sum(t * ch.signals[j][1] for t, j in zip(th, out))
+    return ch.A, ch.B, C, float(D)
+
+
+def frozen_loop_radius(G_true, central, basis, Fz, theta):
+    """Largest |pole| of the Youla loop with theta frozen, on the true plant G_true: the
+    interconnection of G_true with the J block (T22 = 0 only on the design model) closed
+    through Q by y_Q = Q eps, i.e. eps = (1 - T22 Q)^-1 (...). Below 1: stable."""
+    A1, B, C, D = interconnection(G_true, central)
+    B1, C1 = B[:, 1], C[1]
+    assert D[1, 1] == 0.0
+    A2, B2, C2, D2 = q_state_space(basis, Fz, theta)
+    n1 = A1.shape[0]
+    A = np.zeros((n1 + A2.shape[0],) * 2)
+    A[:n1, :n1] = A1 + D2 * np.outer(B1, C1)
+    A[:n1, n1:] = np.outer(B1, C2)
+    A[n1:, :n1] = np.outer(B2, C1)
+    A[n1:, n1:] = A2
+    return float(np.max(np.abs(np.linalg.eigvals(A))))

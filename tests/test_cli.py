@@ -110,6 +110,7 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"stuck\", start_s = 1, duration_s = -1}]"), ["scenarios.x.faults[0].duration_s", "> 0"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{kind = \"spike\", start_s = 1, duration_s = 1, period = 0}]"), ["scenarios.x.faults[0].period", ">= 1"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nplant_frequency_scale = 0.0"), ["scenarios.x.plant_frequency_scale", ">= 0.1"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nplant_damping_scale = 20.0"), ["scenarios.x.plant_damping_scale", "<= 10"]),
     (BASE.format(plant='example = "strut"', extra="[safety]\nresume_holdoff_s = -1.0"), ["safety.resume_holdoff_s", ">= 0"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[70.0], []]"), ["scenarios.x.segments", "at least 1 numbers"]),
     (BASE.format(plant='example = "strut"', extra='[youla]\nbasis = "kautz"\nn_q = 7'), ["youla", "n_q must be even"]),

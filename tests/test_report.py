@@ -166,3 +166,28 @@ def test_without_slycot_the_section_says_so(tmp_path, monkeypatch):
     doc = R.build(d, tmp_path / "r", segment_s=0.6, progress=False, bases=("kautz",))
     html = _check_report(tmp_path / "r", doc)
     assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html
+
+
+def test_tolerance_table_central_loop_against_python_control(strut_report):
+    """The report's central-loop radius on a perturbed plant against the closed loop of the
+    plant and the LQG controller assembled by python-control (independent of the J-block
+    interconnection the report uses)."""
+    import control
+    from ykgen.plant import perturbed
+
+    d, _, doc = strut_report
+    rows = {(r["perturbation"], r["scale"]): r for r in doc["tolerance"]}
+    c = d.central
+    Ak = c.Atil + np.outer(c.Btil, c.F) - np.outer(c.Lp, c.Ctil)
+    K = control.ss(Ak, c.Lp.reshape(-1, 1), c.F.reshape(1, -1), 0.0, d.G.dt)
+    for key in (("frequency", 0.9), ("frequency", 1.05), ("damping", 0.3)):
+        fs, ds = (key[1], 1.0) if key[0] == "frequency" else (1.0, key[1])
+        G = perturbed(d.G, fs, ds)
+        P = control.ss(G.A, G.B.reshape(-1, 1), G.C.reshape(1, -1), 0.0, G.dt)
+        loop = control.feedback(P, K, sign=1)
+        # Q = 0 leaves Q's own poles (F and the basis bank) in the loop, stable and slower
+        q_poles = np.concatenate([np.linalg.eigvals(d.Fz.A), np.roots([1.0, d.basis.kautz_b * (d.basis.kautz_c - 1),
+                                                                       -d.basis.kautz_c])])
+        expect = max(float(np.max(np.abs(loop.poles()))), float(np.max(np.abs(q_poles))))
+        assert abs(rows[key]["central_radius"] - expect) < 1e-9, (key, rows[key], expect)
+        assert rows[key]["converged_radius"] > 0

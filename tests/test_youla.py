@@ -150,3 +150,24 @@ def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
             theta = theta + np.array(K) * (y - theta @ w)
     # (what is left is the pull of P(0) = p0 I towards 0, about 1e-5 here)
     np.testing.assert_allclose(theta, theta_r, rtol=1e-3, atol=1e-6 * np.max(np.abs(theta_r)))
+
+
+@pytest.mark.parametrize("kind,n_q,spacing,pole", [("kautz", 10, 1, 0.0), ("laguerre", 6, 1, 0.7),
+                                                   ("delay", 5, 1, 0.0), ("spaced_delay", 4, 3, 0.0)])
+def test_q_state_space_matches_the_basis_frequency_response(kind, n_q, spacing, pole):
+    """The block-built state space of Q (for the frozen-loop analysis) against
+    Basis.freqresp x F, an independent closed form."""
+    from ykgen import design as D
+
+    d = D.load_design("gipsa")
+    if kind == "kautz":
+        basis = d.basis
+    else:
+        basis = youla.Basis(kind, n_q, spacing, pole)
+    th = np.random.default_rng(3).standard_normal(basis.n_q)
+    f = np.array([1.0, 13.0, 47.0, 95.0, 230.0, 399.0])
+    z = np.exp(2j * np.pi * f * d.plant.dt)
+    A, B, C, Dq = youla.q_state_space(basis, d.Fz, th)
+    got = np.array([C @ np.linalg.solve(zi * np.eye(len(A)) - A, B) + Dq for zi in z])
+    ref = (basis.freqresp(z) @ th) * d.Fz.freqresp(f)
+    assert np.max(np.abs(got - ref)) < 1e-9 * np.max(np.abs(ref))

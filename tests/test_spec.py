@@ -1,0 +1,89 @@
+"""Issue 5's benchmark-grade specification on the real GIPSA plant (ykgen/spec.py): tone sets
+and step sequences that neither the design (60/75/90 Hz) nor the benchmark script
+(benchmarks/bench_gipsa_spec.py) uses, and the perturbed plants within the tolerance that
+docs/report.md states."""
+from concurrent.futures import ProcessPoolExecutor
+
+import pytest
+
+from ykgen import design as D, spec
+
+UNSEEN = [[[53.0]], [[67.0]], [[81.0]], [[92.0]],
+          [[52.0, 73.0]], [[58.0, 91.0]], [[64.0, 70.0]],
+          [[52.0, 66.0, 93.0]], [[57.0, 71.0, 84.0]],
+          [[53.0], [91.0]], [[58.0, 84.0], [66.0, 93.0]], [[51.0, 68.0, 86.0], [56.0, 77.0, 94.0]]]
+# (frequency scale, damping scale): the tolerance of docs/report.md, at its edges
+PERTURBED = [(0.99, 1.0), (1.01, 1.0), (1.0, 0.5), (1.0, 1.5)]
+ROBUST_SEQUENCES = [[[58.0, 84.0], [66.0, 93.0]], [[52.0, 66.0, 93.0]]]
+
+
+def _job(args):
+    segments, segment_s, fs, ds = args
+    return spec.run(D.load_design("gipsa"), segments, segment_s, "float32", fs, ds)
+
+
+def _map(jobs):
+    with ProcessPoolExecutor(2) as pool:
+        return list(pool.map(_job, jobs))
+
+
+def test_gipsa_meets_the_specification_on_tone_sets_it_was_not_tuned_on():
+    results = _map([(s, spec.SEGMENT_S, 1.0, 1.0) for s in UNSEEN])
+    failures = []
+    for segments, (metrics, stability) in zip(UNSEEN, results):
+        assert stability["stable"], (segments, stability)
+        assert len(metrics) == len(segments)
+        for tones, m in zip(segments, metrics):
+            assert m["tones_hz"] == tones
+            bad = spec.verdict(m)
+            if bad:
+                failures.append((tones, bad))
+    assert not failures
+
+
+def test_gipsa_stays_stable_within_the_stated_model_tolerance():
+    jobs = [(s, 6.0, fs, ds) for s in ROBUST_SEQUENCES for fs, ds in PERTURBED]
+    for (segments, _, fs, ds), (metrics, stability) in zip(jobs, _map(jobs)):
+        assert stability["stable"], (segments, fs, ds, stability)
+        # stable and still regulating: every tone of the last segment well below open loop
+        assert metrics[-1]["min_tone_suppression_db"] > 20.0, (segments, fs, ds, metrics[-1])
+
+
+def test_the_stability_judge_sees_an_unstable_loop():
+    """With every modal frequency 10 % high the adaptive loop on GIPSA fails (docs/report.md):
+    each half of the judge must be able to say so, or the tolerance test above proves nothing.
+    From 55/80 Hz the command saturates; on 60/90 Hz alone the residual stays below open loop
+    but bursts, and the loop with theta frozen there is unstable."""
+    d = D.load_design("gipsa")
+    _, sat = spec.run(d, [[55.0, 80.0], [60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
+    assert not sat["simulated"] and not sat["stable"]
+    _, burst = spec.run(d, [[60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
+    assert burst["frozen_radius"] > 1.0 and not burst["stable"]
+
+
+def test_frozen_loop_on_the_design_model_is_the_central_loop_and_q():
+    """On the design model T22 = 0, so the frozen loop's poles are those of the interconnection
+    and of Q alone, whatever theta: the radius is the larger of the two radii."""
+    import numpy as np
+    from ykgen import youla
+
+    d = D.load_design("gipsa")
+    A, _, _, _ = youla.interconnection(d.G, d.central)
+    th = 3.0 * np.random.default_rng(5).standard_normal(d.basis.n_q)
+    Aq = youla.q_state_space(d.basis, d.Fz, th)[0]
+    expect = max(np.abs(np.linalg.eigvals(A)).max(), np.abs(np.linalg.eigvals(Aq)).max())
+    got = youla.frozen_loop_radius(d.G, d.central, d.basis, d.Fz, th)
+    assert abs(got - expect) < 1e-9
+
+
+@pytest.mark.parametrize("tones,supp,amp,resp,expect", [
+    ([60.0], 40.0, 6.0, 2.0, []),
+    ([60.0], 39.9, 6.0, 2.0, ["suppression"]),
+    ([60.0], 45.0, 6.1, 2.0, ["amplification"]),
+    ([60.0, 70.0], 45.0, 6.9, 2.0, []),
+    ([60.0, 70.0, 80.0], 45.0, 9.1, 2.5, ["amplification", "response"]),
+])
+def test_verdict_applies_the_limits_by_number_of_tones(tones, supp, amp, resp, expect):
+    m = {"tones_hz": tones, "min_tone_suppression_db": supp, "max_amplification_db": amp,
+         "response_time_s": resp}
+    assert [b.split()[0] for b in spec.verdict(m)] == expect
