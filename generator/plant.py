@@ -264,7 +264,10 @@ def plant_from_toml_data(data, name, file):
 def perturbed(ss, freq_scale=1.0, damping_scale=1.0):
     """The same model with every pole's natural frequency scaled by ``freq_scale`` and damping
     by ``damping_scale`` (mapped through z = exp(s dt)); residues kept in modal coordinates.
-    Used for true plants that differ from the design model."""
+    Used for true plants that differ from the design model. Keeping the discrete residues
+    also changes a mode's static gain, by tens of percent for modes near the Nyquist
+    frequency (docs/simulation.md); no single rule fits both a physical model and an
+    identified one, so this one is kept and its effect stated."""
     if freq_scale == 1.0 and damping_scale == 1.0:
         return ss
     from .realization import modal_form

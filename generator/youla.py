@@ -5,6 +5,7 @@ paper's delay line, a spaced delay line, or an orthonormal Laguerre basis. T11, 
 are evaluated from the full interconnection of the design model with the J block, so they are
 an independent check of the shortcuts the step uses (T22 = 0, T12 of order n).
 """
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,7 +177,11 @@ def noise_prior(G, central, basis, Fz, n_freq=4096):
 def _block(num, den):
     """A low-order SISO filter (num, den in descending powers of z) as (A, B, C, D) arrays.
     scipy's tf2ss, not python-control's: that one switches to slycot when it is installed."""
-    A, B, C, D = scipy.signal.tf2ss(num, den)
+    with warnings.catch_warnings():
+        # the basis's odd sections have a numerator with leading zeros (z / den): exact, not
+        # the ill-conditioning scipy warns about
+        warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+        A, B, C, D = scipy.signal.tf2ss(num, den)
     return A, B.ravel(), C.ravel(), float(D.item())
 
 
