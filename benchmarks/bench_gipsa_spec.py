@@ -44,7 +44,8 @@ def _run(args):
 
 
 def _tolerance(results, scales, index):
-    """The widest [lo, hi] around 1 with every sequence stable at every scale inside it."""
+    """The widest [lo, hi] around 1 with every sequence stable at every scale inside it
+    (scale 1, the design model, is the first table's)."""
     ok = {s: all(r[4] for r in results if r[index] == s) for s in scales}
     lo = hi = 1.0
     for s in sorted((s for s in scales if s < 1), reverse=True):

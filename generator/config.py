@@ -153,8 +153,8 @@ SCHEMA = {
         "dac_bits": (_num(0, 32, integer=True), 16),
         "dac_full_scale": (_num(0, lo_open=True), 10.0),
         "seed": (_num(0, integer=True), 1),
-        "plant_frequency_scale": (_num(0, lo_open=True), 1.0),
-        "plant_damping_scale": (_num(0, lo_open=True), 1.0),
+        "plant_frequency_scale": (_num(0.1, 10), 1.0),
+        "plant_damping_scale": (_num(0.1, 10), 1.0),
     },
 }
 

@@ -385,7 +385,7 @@ def _umask():
 
 
 TOLERANCE_SCALES = (("frequency", (0.9, 0.95, 0.98, 0.99, 1.01, 1.02, 1.05, 1.1)),
-                    ("damping", (0.3, 0.5, 2.0, 3.0)))
+                    ("damping", (0.3, 0.5, 0.9, 1.1, 2.0, 3.0)))
 
 
 def _tolerance_table(d, theta, doc):
@@ -403,7 +403,7 @@ def _tolerance_table(d, theta, doc):
             rows.append([f"{kind} x{s:g}", f"{r0:.5f}{'' if r0 < 1 else ' (unstable)'}",
                          f"{r1:.5f}{'' if r1 < 1 else ' (unstable)'}"])
     doc["tolerance"] = rec
-    return _table(["true plant", "central loop", "theta frozen, converged"], rows)
+    return _table(["true plant", "central loop (theta = 0)", "theta frozen, converged"], rows)
 
 
 def _build(d, out, segment_s, prog, bases, hinf):
@@ -463,8 +463,9 @@ def _build(d, out, segment_s, prog, bases, hinf):
                            f"{mg1['sensitivity_peak_hz']:.0f} Hz", f"{mg1['modulus_margin']:.3f}",
                            fmt(mg1["gain_margin_db"], " dB"), fmt(mg1["phase_margin_deg"], " deg")]])),
         ("p", "Model tolerance: the largest pole radius of each loop on true plants whose modal frequencies or "
-              "dampings are scaled (the simulator's perturbation), the central loop alone (Q = 0) and the loop "
-              "with theta frozen at its converged value (youla.frozen_loop_radius). Below 1: stable. The "
+              "dampings are scaled (the simulator's perturbation, docs/simulation.md), with theta = 0 (the central "
+              "loop, and Q's own stable poles) and with theta frozen at its converged value "
+              "(youla.frozen_loop_radius). Below 1: stable. The "
               "adaptive loop's theta moves with the disturbance, so benchmarks/bench_gipsa_spec.py judges "
               "whole runs; this table is the linear picture at one theta."),
         ("table", _tolerance_table(d, theta_conv, doc))]))

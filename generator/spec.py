@@ -7,6 +7,8 @@ import copy
 import numpy as np
 
 from . import simulate as S, youla
+from .design import coefficients
+from .reference import Regulator
 from .plant import perturbed
 
 SUPPRESSION_DB = 40.0
@@ -29,7 +31,7 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     metrics, stability), stability a dict:
 
     - simulated: over the last STABLE_WINDOW_S the regulator still attenuates (residual
-      below the regulator-off run's) and its command stays inside the actuator's range;
+      below the regulator-off run's) and never clips its command at the actuator's limit;
     - frozen_radius: the largest |pole| of the loop on the true plant with theta frozen at
       the regulator's theta, taken every FROZEN_EVERY_S over that window
       (youla.frozen_loop_radius): what a firmware that stops adapting there would run;
@@ -39,13 +41,22 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     sc.settle_s = min(SETTLE_S, segment_s / 2)
     sc.plant_frequency_scale = float(frequency_scale)
     sc.plant_damping_scale = float(damping_scale)
-    r = S.run(design, sc, precision)
-    n = int(round(min(STABLE_WINDOW_S, segment_s / 2) * r.fs))
-    # the float32 command clips at float32(saturation), a hair below the float64 limit
-    sat = 0.999 * design.saturation
+    fs = design.plant.fs
+    total = int(round(sc.segment_s * fs)) * len(sc.segments)
+    n = int(round(min(STABLE_WINDOW_S, segment_s / 2) * fs))
+    reg = Regulator(coefficients(design), precision or design.precision)
+    # the regulator's own count of clipped commands, read where the window starts: the
+    # command the plant gets has been through the DAC, which may clip lower
+    mark = {}
+
+    def at_window(k, y, rg):
+        if k == total - n - 1:
+            mark["saturated"] = rg.n_saturated
+
+    r = S.run(design, sc, precision, regulator=reg, on_sample=at_window)
     simulated = bool(np.all(np.isfinite(r.e[-n:]))
                      and np.std(r.e[-n:]) < np.std(r.e_off[-n:])
-                     and np.max(np.abs(r.u[-n:])) < sat)
+                     and reg.n_saturated == mark["saturated"])
     G = perturbed(design.G, sc.plant_frequency_scale, sc.plant_damping_scale)
     every = max(1, int(round(FROZEN_EVERY_S * r.fs)))
     radius = max(youla.frozen_loop_radius(G, design.central, design.basis, design.Fz,

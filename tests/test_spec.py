@@ -58,7 +58,7 @@ def test_the_stability_judge_sees_an_unstable_loop():
     _, sat = spec.run(d, [[55.0, 80.0], [60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
     assert not sat["simulated"] and not sat["stable"]
     _, burst = spec.run(d, [[60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
-    assert burst["frozen_radius"] > 1.0 and not burst["stable"]
+    assert burst["simulated"] and burst["frozen_radius"] > 1.0 and not burst["stable"]
 
 
 def test_frozen_loop_on_the_design_model_is_the_central_loop_and_q():
@@ -87,3 +87,38 @@ def test_verdict_applies_the_limits_by_number_of_tones(tones, supp, amp, resp, e
     m = {"tones_hz": tones, "min_tone_suppression_db": supp, "max_amplification_db": amp,
          "response_time_s": resp}
     assert [b.split()[0] for b in spec.verdict(m)] == expect
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.9])
+def test_frozen_loop_radius_is_the_regulators_growth_rate(monkeypatch, scale):
+    """youla.frozen_loop_radius against the reference regulator itself (float64, the RLS
+    update replaced by a zero gain so that theta stays at theta*, no saturation) running
+    the true plant after a kick: the envelope's growth per sample is the radius. Pins the
+    sign of the Youla loop's closure, which the design-model test above cannot see."""
+    import numpy as np
+    from ykgen import reference as refmod, youla
+    from ykgen.plant import perturbed
+
+    d = D.load_design("gipsa", {"actuator.saturation": 1e6, "safety.measurement_limit": 1e6,
+                                "precision": "float64"})
+    G = perturbed(d.G, scale)
+    radius = youla.frozen_loop_radius(G, d.central, d.basis, d.Fz, d.theta_star)
+    monkeypatch.setattr(refmod, "bierman_update", lambda U, Dd, phi, inv, dmax: [0.0] * len(phi))
+    reg = refmod.Regulator(D.coefficients(d), "float64")
+    reg.theta = np.array(d.theta_star, float)
+    x = np.zeros(G.n)
+    # long enough for the slowest mode to dominate; short enough that a growth of 1.0075 a
+    # sample stays below the measurement limit
+    n, win = (8000, 200) if scale == 1.0 else (2400, 100)
+    y_log = np.empty(n)
+    for k in range(n):
+        u = float(reg.output())
+        y = float(G.C @ x) + (1e-3 if k < 5 else 0.0)
+        y_log[k] = y
+        reg.update(y)
+        x = G.A @ x + G.B * u
+    assert np.array_equal(reg.theta, np.array(d.theta_star, float))
+    env = np.log([np.max(np.abs(y_log[i:i + win])) for i in range(n // 2, n, win)])
+    growth = float(np.exp(np.polyfit(np.arange(len(env)) * win, env, 1)[0]))
+    assert abs(growth - radius) < 2e-4, (growth, radius)
+    assert (growth > 1.0) == (scale == 0.9)
