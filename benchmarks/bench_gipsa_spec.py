@@ -56,7 +56,7 @@ def _tolerance(results, scales, index):
         if not ok[s]:
             break
         hi = s
-    return lo, hi, ok
+    return lo, hi
 
 
 def main(argv=None):
@@ -111,8 +111,8 @@ def main(argv=None):
                 row = [r for r in perturbed if r[index] == s and r[3 - index] == 1.0]
                 marks = [f"{'stable' if r[4] else 'unstable'} ({r[5]:.4f})" for r in row]
                 print(f"| {label} x{s:g} | " + " | ".join(marks) + " |")
-        flo, fhi, _ = _tolerance([r for r in perturbed if r[2] == 1.0], FREQUENCY_SCALES, 1)
-        dlo, dhi, _ = _tolerance([r for r in perturbed if r[1] == 1.0], DAMPING_SCALES, 2)
+        flo, fhi = _tolerance([r for r in perturbed if r[2] == 1.0], FREQUENCY_SCALES, 1)
+        dlo, dhi = _tolerance([r for r in perturbed if r[1] == 1.0], DAMPING_SCALES, 2)
         print(f"stable for every sequence with the modal frequencies scaled by x{flo:g} to x{fhi:g} "
               f"and the modal dampings by x{dlo:g} to x{dhi:g} (of the scales tried)")
     print(f"({time.perf_counter() - t0:.0f} s)")
