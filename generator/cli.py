@@ -1,42 +1,35 @@
 """The ``ykgen`` command line. A user's mistake prints one line naming the problem and exits 2;
-nothing is half-written (files are written to a temporary name, then renamed)."""
+nothing is half-written and no file ykgen did not write is replaced (ykgen.outputs)."""
 import argparse
 import json
-import os
+import math
+import signal
 import sys
-import tempfile
 from pathlib import Path
 
 
 from .errors import YkgenError
 
 
-def _atomic_write(path, text):
-    path = Path(path)
-    d = path.parent if str(path.parent) else Path(".")
-    if not d.is_dir():
-        raise YkgenError(f"cannot write '{path}': the directory '{d}' does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as e:
-        raise YkgenError(f"cannot write '{path}': {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def _write_json(path, kind, doc):
+    from . import __version__
+    from .outputs import write_file
+    write_file(path, json.dumps({"ykgen": __version__, "output": kind, **doc}, indent=2) + "\n", kind)
 
 
-def _check_writable(path):
-    """Fail before any work when the output file's directory is missing."""
-    if path is None:
-        return
-    d = Path(path).parent
-    if str(d) and not d.is_dir():
-        raise YkgenError(f"cannot write '{path}': the directory '{d}' does not exist")
+def _check_json(path, kind):
+    """Fail before any work when the JSON target cannot be written or is not ykgen's own."""
+    from .outputs import check_file
+    check_file(path, kind)
+
+
+def _positive(value, option, integer=False, at_most=None, zero_ok=False):
+    """Check a numeric option; its message names the option."""
+    ok = math.isfinite(value) and (value >= 0 if zero_ok else value > 0)
+    if not ok:
+        raise YkgenError(f"{option} must be {'non-negative' if zero_ok else 'positive'} and finite, got {value:g}")
+    if at_most is not None and value > at_most:
+        raise YkgenError(f"{option} must be at most {at_most:g}, got {value:g}")
 
 
 def cmd_examples(args):
@@ -68,7 +61,7 @@ def cmd_design(args):
 def cmd_simulate(args):
     from .design import load_design
     from . import simulate as sim
-    _check_writable(args.json)
+    _check_json(args.json, "simulate")
     d = load_design(args.design, _overrides(args))
     names = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     scenarios = [sim.scenario(d, n) for n in names]  # all checked before any runs
@@ -80,9 +73,8 @@ def cmd_simulate(args):
         results.append(m)
         print(_format_metrics(d, m))
     if args.json:
-        doc = {"ykgen": __import__("ykgen").__version__, "design": d.name, "plant": d.plant.name,
-               "precision": d.precision, "sample_rate_hz": d.plant.fs, "scenarios": results}
-        _atomic_write(args.json, json.dumps(doc, indent=2) + "\n")
+        _write_json(args.json, "simulate", {"design": d.name, "plant": d.plant.name, "precision": d.precision,
+                                            "sample_rate_hz": d.plant.fs, "scenarios": results})
     return 0
 
 
@@ -110,7 +102,12 @@ def _format_metrics(d, m):
 
 def _design_overrides(args):
     ov = _overrides(args)
-    if getattr(args, "prefix", None):
+    if getattr(args, "prefix", None) is not None:
+        from .config import _prefix
+        try:
+            _prefix(args.prefix, None)
+        except YkgenError as e:
+            raise YkgenError(f"--prefix: {e.problem}") from None
         ov["name"] = args.prefix
     return ov
 
@@ -118,6 +115,8 @@ def _design_overrides(args):
 def cmd_generate(args):
     from .design import load_design
     from . import emit
+    from .outputs import check_dir
+    check_dir(Path(args.output), "generate", "the generated code")  # before any work
     d = load_design(args.design, _design_overrides(args))
     files = emit.generate(d, args.output)
     print(f"wrote {len(files)} files to {args.output}: {', '.join(files)}")
@@ -129,7 +128,9 @@ def cmd_verify(args):
     from . import emit
     from . import verify as ver
     from . import simulate as sim
-    _check_writable(args.json)
+    _check_json(args.json, "verify")
+    _positive(args.random, "--random", at_most=ver.MAX_RANDOM_RUNS, zero_ok=True)
+    _positive(args.random_samples, "--random-samples", at_most=ver.MAX_RANDOM_SAMPLES)
     ov = _design_overrides(args)
     precisions = None
     if args.precision == "both":
@@ -143,12 +144,17 @@ def cmd_verify(args):
     if args.against:
         against = Path(args.against)
         js = against / f"{d.name}.json"
-        if not js.exists():
-            raise YkgenError(f"'{against}' holds no {d.name}.json: not a directory generated for design '{d.name}'")
+        if not against.is_dir():
+            raise YkgenError(f"--against '{against}': no such directory")
+        if not js.is_file():
+            raise YkgenError(f"'{against}' holds no {d.name}.json file: not a directory generated for design '{d.name}'")
         try:
-            have = json.loads(js.read_text())
-        except json.JSONDecodeError as e:
-            raise YkgenError(f"'{js}' is not valid JSON: {e}") from None
+            have = json.loads(js.read_text(encoding="utf-8"))
+        except (ValueError, OSError) as e:
+            raise YkgenError(f"'{js}' is not a readable JSON file ({e.__class__.__name__}); regenerate the "
+                             "directory with ykgen generate") from None
+        if not isinstance(have, dict):
+            raise YkgenError(f"'{js}' is not a serialized ykgen design; regenerate the directory with ykgen generate")
         prec = have.get("precision")
         if prec not in ("float32", "float64"):
             raise YkgenError(f"'{js}' names no precision")
@@ -195,7 +201,7 @@ def cmd_verify(args):
             import shutil
             shutil.rmtree(tmp_root, ignore_errors=True)
     if args.json:
-        _atomic_write(args.json, json.dumps(doc, indent=2) + "\n")
+        _write_json(args.json, "verify", doc)
     return 0 if doc["ok"] else 1
 
 
@@ -208,13 +214,17 @@ def cmd_size(args):
         for k, p in PROFILES.items():
             print(f"{k:<{w}}  {p.description}; cycle model: {p.cycle_source}")
         return 0
-    _check_writable(args.json)
+    _check_json(args.json, "size")
     targets = args.target or ["cortex-m4f"]
     from .targets import profile
     for t in targets:
         profile(t)  # unknown names fail before any work
-    if args.clock_hz <= 0:
-        raise YkgenError(f"--clock-hz must be positive, got {args.clock_hz:g}")
+    _positive(args.clock_hz, "--clock-hz", at_most=1e11)
+    _positive(args.fraction, "--fraction", at_most=1.0)
+    _positive(args.seconds, "--seconds", at_most=3600.0)
+    for opt in ("budget_cycles", "budget_flash", "budget_ram"):
+        if getattr(args, opt) is not None:
+            _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
     d = load_design(args.design, _design_overrides(args))
     jobs = [(d, t) for t in targets]
     if d.realization == "modal" and not args.no_compare:
@@ -247,16 +257,18 @@ def cmd_size(args):
     for line in over:
         print("over budget: " + line if "budget" in line else line)
     if args.json:
-        _atomic_write(args.json, json.dumps({"design": d.name, "targets": rows, "dense_comparison": compare,
-                                             "ok": not over}, indent=2) + "\n")
+        _write_json(args.json, "size", {"design": d.name, "targets": rows, "dense_comparison": compare,
+                                        "ok": not over})
     return 1 if over else 0
 
 
 def cmd_report(args):
     from .design import load_design
     from . import report
-    if args.segment_seconds is not None and args.segment_seconds <= 0:
-        raise YkgenError(f"--segment-seconds must be positive, got {args.segment_seconds:g}")
+    from .outputs import check_dir
+    if args.segment_seconds is not None:
+        _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
+    check_dir(Path(args.output), "report", "the report")  # before any work
     d = load_design(args.design, _overrides(args))
     doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet)
     print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")
@@ -266,15 +278,21 @@ def cmd_report(args):
 def cmd_pil(args):
     from .design import load_design
     from . import pil
-    _check_writable(args.json)
+    _check_json(args.json, "pil")
+    if args.seconds is not None:
+        _positive(args.seconds, "--seconds", at_most=3600.0)
     pil.board(args.target)  # unknown names fail before any work
     d = load_design(args.design, _design_overrides(args))
     r = pil.run_pil(d, args.target, args.scenario, args.seconds, args.toolchain, keep_trace=False)
     print(_format_metrics(d, r["metrics"]))
     print(pil.summary(r))
     if args.json:
-        _atomic_write(args.json, json.dumps(r, indent=2) + "\n")
+        _write_json(args.json, "pil", r)
     return 0 if r["bit_exact"] and not r["telemetry_mismatch"] else 1
+
+
+PREFIX_HELP = ("the C prefix of every generated name and file (default: the design's name; lowercase "
+               "letters, digits and _, docs/design-file.md)")
 
 
 def build_parser():
@@ -295,23 +313,23 @@ def build_parser():
             s.add_argument("--json", help="also write the metrics as JSON to this file")
     g = sub.add_parser("generate", help="emit the C99 regulator")
     g.add_argument("design", nargs="?", default="strut")
-    g.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an earlier report's")
-    g.add_argument("--prefix", help="the C prefix (default: the design's name)")
+    g.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an unchanged earlier output of ykgen generate (replaced whole)")
+    g.add_argument("--prefix", help=PREFIX_HELP)
     g.add_argument("--precision", choices=("float32", "float64"))
     g.set_defaults(func=cmd_generate)
     v = sub.add_parser("verify", help="compile the emitted C and compare it with the reference, bit for bit")
     v.add_argument("design", nargs="?", default="strut")
     v.add_argument("--against", help="check this generated directory instead of a fresh one")
-    v.add_argument("--prefix")
+    v.add_argument("--prefix", help=PREFIX_HELP)
     v.add_argument("--precision", choices=("float32", "float64", "both"))
     v.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the paper's and the design's; \"faults\": every fault scenario)")
-    v.add_argument("--random", type=int, default=3, help="random input sequences (default 3)")
-    v.add_argument("--random-samples", type=int, default=2000)
+    v.add_argument("--random", type=int, default=3, help="random input sequences (default 3, at most 100)")
+    v.add_argument("--random-samples", type=int, default=2000, help="samples of each random sequence (default 2000, at most 1000000)")
     v.add_argument("--json", help="also write the report as JSON to this file")
     v.set_defaults(func=cmd_verify)
     rp = sub.add_parser("report", help="the design report: HTML and Markdown with the paper's figures")
     rp.add_argument("design", nargs="?", default="strut")
-    rp.add_argument("-o", "--output", required=True, help="output directory (replaced atomically)")
+    rp.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an unchanged earlier report (replaced whole)")
     rp.add_argument("--segment-seconds", type=float, help="cut every scenario segment to this length (a quick look)")
     rp.add_argument("--precision", choices=("float32", "float64"))
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -327,7 +345,7 @@ def build_parser():
     z.add_argument("--seconds", type=float, default=0.5, help="seconds of the scenario to emulate (default 0.5)")
     z.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
     z.add_argument("--fraction", type=float, default=0.5, help="period fraction for the largest order that fits")
-    z.add_argument("--prefix")
+    z.add_argument("--prefix", help=PREFIX_HELP)
     z.add_argument("--budget-cycles", type=float)
     z.add_argument("--budget-flash", type=float)
     z.add_argument("--budget-ram", type=float)
@@ -339,14 +357,28 @@ def build_parser():
     q.add_argument("--scenario", default="case1")
     q.add_argument("--seconds", type=float, help="seconds of the scenario to run (default: all of it)")
     q.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
-    q.add_argument("--prefix")
+    q.add_argument("--prefix", help=PREFIX_HELP)
     q.add_argument("--json")
     q.set_defaults(func=cmd_pil)
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every cleanup runs (temporary files and
+    directories are removed; an output is either swapped in whole or not at all)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (an embedding program): leave its handler alone
+        pass
     try:
         return args.func(args)
     except YkgenError as e:
@@ -355,6 +387,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("ykgen: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("ykgen: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,16 @@ typedef union unsigned void volatile while _Bool _Complex _Imaginary""".split())
 
 AUTO = "auto"
 
+# Ranges of the numeric keys. Magnitudes from TINY to HUGE are normal numbers in float32 with
+# room to spare, so no setting rounds to zero or to infinity in the C; signals (limits,
+# amplitudes) stop at MAX_SIGNAL so that their squares and the RLS's products stay finite in
+# float32 (the measurement limit's, with the D bound, is checked in design.build).
+TINY, HUGE = 1e-12, 1e12
+MAX_SIGNAL = 1e8
+MAX_RATE_HZ = 1e7
+MAX_SEGMENTS = 1000
+MAX_SECONDS = 1e6  # a scenario's times; what a run can hold is checked in simulate.scenario
+
 
 def _num(lo=None, hi=None, lo_open=False, hi_open=False, integer=False, auto=False):
     def check(v, key):
@@ -23,17 +33,42 @@ def _num(lo=None, hi=None, lo_open=False, hi_open=False, integer=False, auto=Fal
             return v
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             alt = ' or "auto"' if auto else ""
-            raise YkgenError(f"must be a number{alt}, got {v!r}", key=key)
+            raise YkgenError(f"must be a number{alt}, got {_short(v)}", key=key)
         if integer and (not isinstance(v, int)):
             raise YkgenError(f"must be an integer, got {v!r}", key=key)
         if not math.isfinite(v):
             raise YkgenError(f"must be finite, got {v!r}", key=key)
         if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise YkgenError(f"must be {'>' if lo_open else '>='} {lo}, got {v!r}", key=key)
+            raise YkgenError(f"must be {'>' if lo_open else '>='} {lo:g}, got {v!r}", key=key)
         if hi is not None and (v > hi or (hi_open and v == hi)):
-            raise YkgenError(f"must be {'<' if hi_open else '<='} {hi}, got {v!r}", key=key)
+            raise YkgenError(f"must be {'<' if hi_open else '<='} {hi:g}, got {v!r}", key=key)
         return v
+    check.range = (lo, hi, lo_open, hi_open, integer)
     return check
+
+
+def range_text(check):
+    """The accepted range of a numeric key, as docs/design-file.md states it."""
+    lo, hi, lo_open, hi_open, integer = check.range
+    if integer:
+        lo, hi = (None if lo is None else int(lo)), (None if hi is None else int(hi))
+    text = ("an integer " if integer else "") + ("in " if lo is not None and hi is not None else "")
+    if lo is not None and hi is not None:
+        return text + f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return text + f"{'>' if lo_open else '>='} {lo:g}"
+    return text + f"{'<' if hi_open else '<='} {hi:g}"
+
+
+def numeric_ranges():
+    """{key: range text} of every numeric key of the design file."""
+    return {(f"{s}.{k}" if s else k): range_text(chk) for s, keys in SCHEMA.items()
+            for k, (chk, _) in keys.items() if hasattr(chk, "range")}
+
+
+def _short(v):
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _choice(*options):
@@ -56,25 +91,70 @@ def _str(v, key):
     return v
 
 
+# The C library's and POSIX's headers: NAME.h sits on the include path the CMake fragment
+# exports, so a regulator named like one of them would shadow it. Also STM32Cube's main.h and
+# CMSIS-DSP's arm_math.h, which every such firmware includes.
+SYSTEM_HEADERS = set("""assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp
+signal stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath threads
+time uchar wchar wctype aio arpa cpio dirent dlfcn fcntl fmtmsg fnmatch ftw glob grp iconv langinfo
+libgen monetary mqueue ndbm netdb nl_types poll pthread pwd regex sched search semaphore spawn strings
+stropts syslog tar termios trace ulimit unistd utime utmpx wordexp alloca malloc memory endian features
+main arm_math""".split())
+# Stems S whose S_t is a type of the C library or POSIX: the regulator's struct is NAME_t.
+SYSTEM_TYPE_STEMS = set("""int8 int16 int32 int64 uint8 uint16 uint32 uint64 int_least8 int_least16
+int_least32 int_least64 uint_least8 uint_least16 uint_least32 uint_least64 int_fast8 int_fast16
+int_fast32 int_fast64 uint_fast8 uint_fast16 uint_fast32 uint_fast64 intptr uintptr intmax uintmax
+size ssize ptrdiff wchar wint wctrans wctype mbstate max_align float double fenv fexcept fpos div ldiv
+lldiv imaxdiv clock time sig_atomic off pid uid gid mode dev ino nlink blksize blkcnt id key useconds
+suseconds timer clockid locale pthread pthread_attr pthread_mutex pthread_cond pthread_key sem
+char16 char32 errno rsize""".split())
+# Endings that make NAME's identifiers another regulator's: regulator "reg_real" has a struct
+# reg_real_t, which is regulator "reg"'s working type; "reg_clear" has reg_clear_status().
+CLASHING_ENDINGS = ("_real", "_clear")
+MAX_PREFIX = 32
+
+
 def _prefix(v, key):
     _str(v, key)
-    if not v.isidentifier() or not v.isascii() or v in C_KEYWORDS:
-        raise YkgenError(f"'{v}' is not a valid C identifier prefix (letters, digits and _, not "
-                         "starting with a digit, not a C keyword)", key=key)
-    if v.startswith("__") or (v[0] == "_" and len(v) > 1 and v[1].isupper()):
-        raise YkgenError(f"'{v}' is reserved in C (leading __ or _ and a capital letter)", key=key)
+    if not (v.isascii() and v.isidentifier() and v == v.lower()) or v[0] == "_":
+        raise YkgenError(f"'{v}' is not a valid prefix: lowercase letters, digits and _, starting with "
+                         "a letter (NAME.h, NAME_t, NAME_init(), NAME_N, ...)", key=key)
+    if len(v) > MAX_PREFIX:
+        raise YkgenError(f"'{v}' is longer than {MAX_PREFIX} characters", key=key)
+    if "__" in v or v.endswith("_"):
+        raise YkgenError(f"'{v}' would give reserved identifiers (a double underscore in NAME_init)", key=key)
+    if v in C_KEYWORDS:
+        raise YkgenError(f"'{v}' is a C keyword", key=key)
+    if v.startswith("ykrt"):
+        raise YkgenError(f"'{v}' is in the runtime's namespace (ykrt.h, ykrt_*)", key=key)
+    if v in SYSTEM_HEADERS:
+        raise YkgenError(f"'{v}' would shadow the header <{v}.h> (of the C library, POSIX, STM32Cube or "
+                         "CMSIS-DSP)", key=key)
+    if v in SYSTEM_TYPE_STEMS:
+        raise YkgenError(f"'{v}' would define {v}_t, a type of the C library or POSIX", key=key)
+    for end in CLASHING_ENDINGS:
+        if v.endswith(end):
+            stem = v[:-len(end)]
+            clash = f"{v}_t" if end == "_real" else f"{v}_status()"
+            raise YkgenError(f"'{v}' ends in '{end}': its {clash} would collide with regulator '{stem}''s",
+                             key=key)
     return v
 
 
-def _numlist(min_len=0, positive=False):
+def _numlist(min_len=0, positive=False, distinct=False, max_len=64):
     def check(v, key):
         if not isinstance(v, list) or len(v) < min_len:
-            raise YkgenError(f"must be a list of at least {min_len} numbers, got {v!r}", key=key)
+            raise YkgenError(f"must be a list of at least {min_len} numbers, got {_short(v)}", key=key)
+        if len(v) > max_len:
+            raise YkgenError(f"must hold at most {max_len} numbers, got {len(v)}", key=key)
         for x in v:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise YkgenError(f"must hold finite numbers only, got {x!r}", key=key)
+                raise YkgenError(f"must hold finite numbers only, got {_short(x)}", key=key)
             if positive and x <= 0:
                 raise YkgenError(f"must hold positive numbers only, got {x!r}", key=key)
+        if distinct and len(set(v)) < len(v):
+            dup = sorted({x for x in v if v.count(x) > 1})
+            raise YkgenError(f"lists {', '.join(f'{x:g}' for x in dup)} more than once", key=key)
         return [float(x) for x in v]
     return check
 
@@ -100,16 +180,16 @@ SCHEMA = {
         "secondary": (_model_source, None),
         "primary": (_model_source, None),
         "computational_delay": (_bool, False),
-        "sample_rate_hz": (_num(0, lo_open=True), None),
+        "sample_rate_hz": (_num(1.0, MAX_RATE_HZ), None),
     },
     "central": {
         "reference_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
-        "reference_damping": (_num(0, 1, lo_open=True, hi_open=True), 0.6),
-        "control_weight": (_num(0, lo_open=True), 2e-3),
-        "band_snr": (_num(0), 1000.0),
-        "input_noise_snr": (_num(0), 1.0),
-        "observer_time_constant_s": (_num(0), None),
-        "regulator_time_constant_s": (_num(0), None),
+        "reference_damping": (_num(1e-4, 1, hi_open=True), 0.6),
+        "control_weight": (_num(1e-12, 1e12), 2e-3),
+        "band_snr": (_num(0, 1e12), 1000.0),
+        "input_noise_snr": (_num(0, 1e12), 1.0),
+        "observer_time_constant_s": (_num(0, 1e4, lo_open=True), None),
+        "regulator_time_constant_s": (_num(0, 1e4, lo_open=True), None),
     },
     "youla": {
         "basis": (_choice("delay", "spaced_delay", "laguerre", "kautz"), "kautz"),
@@ -117,42 +197,42 @@ SCHEMA = {
         "spacing": (_num(1, 1000, integer=True), 6),
         "laguerre_pole": (_num(0, 1, hi_open=True, auto=True), AUTO),
         "kautz_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
-        "kautz_damping": (_num(0, 1, lo_open=True, hi_open=True), 0.3),
+        "kautz_damping": (_num(1e-4, 1, hi_open=True), 0.3),
         "filter_corner_hz": (_num(0, lo_open=True), 135.0),
         "filter_order": (_num(1, 4, integer=True), 4),
-        "tones_hz": (_numlist(1, positive=True), None),
+        "tones_hz": (_numlist(1, positive=True, distinct=True), None),
     },
     "adaptation": {
-        "forgetting": (_num(0, 1, lo_open=True), 0.99),
-        "forgetting_min": (_num(0, 1, lo_open=True), None),
-        "forgetting_window_s": (_num(0, lo_open=True), 0.005),
-        "p0": (_num(0, lo_open=True), 1000.0),
-        "d_max": (_num(0, lo_open=True, auto=True), AUTO),
+        "forgetting": (_num(0.5, 1), 0.99),
+        "forgetting_min": (_num(0.5, 1), None),
+        "forgetting_window_s": (_num(0, 1e4, lo_open=True), 0.005),
+        "p0": (_num(TINY, HUGE), 1000.0),
+        "d_max": (_num(TINY, HUGE, auto=True), AUTO),
         "theta0": (_choice("zero", "star"), "zero"),
-        "regularization": (_num(0), 3.0),
+        "regularization": (_num(0, 1e6), 3.0),
         "regularization_period": (_num(2, 1000, integer=True), 4),
-        "noise_std": (_num(0, lo_open=True, auto=True), AUTO),
+        "noise_std": (_num(TINY, 1e6, auto=True), AUTO),
     },
     "actuator": {
-        "saturation": (_num(0, lo_open=True), 10.0),
+        "saturation": (_num(TINY, HUGE), 10.0),
     },
     "realization": {
         "kind": (_choice("modal", "dense"), "modal"),
     },
     "safety": {
-        "measurement_limit": (_num(0, lo_open=True, auto=True), AUTO),
-        "theta_limit": (_num(0, lo_open=True, auto=True), AUTO),
+        "measurement_limit": (_num(TINY, MAX_SIGNAL, auto=True), AUTO),
+        "theta_limit": (_num(TINY, HUGE, auto=True), AUTO),
         "resume_holdoff_s": (_num(0, 10), 0.05),
     },
     "simulation": {
-        "noise_std": (_num(0), 0.002),
-        "tone_amplitude": (_num(0, lo_open=True), 0.08),
+        "noise_std": (_num(0, MAX_SIGNAL), 0.002),
+        "tone_amplitude": (_num(TINY, MAX_SIGNAL), 0.08),
         "amplitude_at": (_choice("output", "input"), "output"),
         "adc_bits": (_num(0, 32, integer=True), 16),
-        "adc_full_scale": (_num(0, lo_open=True), 10.0),
+        "adc_full_scale": (_num(TINY, MAX_SIGNAL), 10.0),
         "dac_bits": (_num(0, 32, integer=True), 16),
-        "dac_full_scale": (_num(0, lo_open=True), 10.0),
-        "seed": (_num(0, integer=True), 1),
+        "dac_full_scale": (_num(TINY, MAX_SIGNAL), 10.0),
+        "seed": (_num(0, 2 ** 32 - 1, integer=True), 1),
         "plant_frequency_scale": (_num(0.1, 10), 1.0),
         "plant_damping_scale": (_num(0.1, 10), 1.0),
     },
@@ -203,16 +283,18 @@ def validate(raw, file=None):
                 if k not in SCENARIO_KEYS:
                     raise YkgenError(f"unknown key; known: {', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
             segs = s.get("segments")
+            if isinstance(segs, list) and len(segs) > MAX_SEGMENTS:
+                raise YkgenError(f"must hold at most {MAX_SEGMENTS} segments, got {len(segs)}", file, f"{key}.segments")
             if not isinstance(segs, list) or not segs:
                 raise YkgenError("must be a non-empty list of tone lists, e.g. [[60, 65], [40, 55]]", file, f"{key}.segments")
             for seg in segs:
-                _numlist(1, positive=True)(seg, f"{key}.segments")
+                _numlist(1, positive=True, distinct=True)(seg, f"{key}.segments")
             for k in ("duration_s", "settle_s"):
                 if k in s:
-                    _num(0, lo_open=True)(s[k], f"{key}.{k}")
+                    _num(0, MAX_SECONDS, lo_open=True)(s[k], f"{key}.{k}")
             for k in ("amplitude", "noise_std"):
                 if k in s:
-                    _num(0)(s[k], f"{key}.{k}")
+                    _num(0, MAX_SIGNAL)(s[k], f"{key}.{k}")
             for k in ("plant_frequency_scale", "plant_damping_scale"):
                 if k in s:
                     _num(0.1, 10)(s[k], f"{key}.{k}")
@@ -256,10 +338,10 @@ def _faults(v, file, key):
             raise YkgenError(f"must be one of {', '.join(FAULT_KINDS)}, got {f['kind']!r}", file, f"{k}.kind")
         g = {"kind": f["kind"]}
         try:
-            g["start_s"] = float(_num(0)(f["start_s"], f"{k}.start_s"))
-            g["duration_s"] = float(_num(0, lo_open=True)(f["duration_s"], f"{k}.duration_s"))
-            g["value"] = float(_num(0)(f.get("value", 0.0), f"{k}.value"))
-            g["period"] = int(_num(1, integer=True)(f.get("period", 1), f"{k}.period"))
+            g["start_s"] = float(_num(0, MAX_SECONDS)(f["start_s"], f"{k}.start_s"))
+            g["duration_s"] = float(_num(0, MAX_SECONDS, lo_open=True)(f["duration_s"], f"{k}.duration_s"))
+            g["value"] = float(_num(0, MAX_SIGNAL)(f.get("value", 0.0), f"{k}.value"))
+            g["period"] = int(_num(1, 10 ** 9, integer=True)(f.get("period", 1), f"{k}.period"))
         except YkgenError as e:
             raise e.located(file) from None
         if g["kind"] == "spike" and not g["value"]:
@@ -282,6 +364,8 @@ def load(path, overrides=None):
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise YkgenError(f"not valid TOML: {e}", path) from None
+    except RecursionError:
+        raise YkgenError("not a design file: its tables or arrays are nested too deeply", path) from None
     return validate(apply_overrides(raw, overrides), path)
 
 

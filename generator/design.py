@@ -104,6 +104,10 @@ def _plant(cfg, base, file):
 def from_model(secondary, primary=None, overrides=None, name="user"):
     """A Design for a model given in Python: python-control StateSpace / TransferFunction
     objects (discrete) or ykgen StateSpace objects; ``overrides`` as for load_design."""
+    if not (isinstance(name, str) and 0 < len(name) <= 64
+            and all(ch.isascii() and (ch.isalnum() or ch in " _.,+-") for ch in name)):
+        # the plant's name is printed into the generated files' comments
+        raise YkgenError(f"the plant name {str(name)[:40]!r} must be 1 to 64 letters, digits, spaces or _ . , + -")
     sec = secondary if isinstance(secondary, plantmod.StateSpace) else models.from_control(secondary, "secondary path")
     pri = None
     if primary is not None:
@@ -117,10 +121,8 @@ def from_model(secondary, primary=None, overrides=None, name="user"):
 def build(cfg, base=".", file=None, plant=None):
     pl = plant if plant is not None else _plant(cfg, base, file)
     c, y, a = cfg["central"], cfg["youla"], cfg["adaptation"]
+    _check_rates(cfg, pl, file)
     fref = None if c["reference_frequency_hz"] == cfgmod.AUTO else c["reference_frequency_hz"]
-    if fref is not None and fref >= 0.5 * pl.fs:
-        raise YkgenError(f"{fref:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file,
-                         "central.reference_frequency_hz")
     try:
         cen = centralmod.design_central(pl, fref, c["reference_damping"], c["control_weight"],
                                         c["band_snr"], c["input_noise_snr"],
@@ -132,7 +134,8 @@ def build(cfg, base=".", file=None, plant=None):
         tones = default_tones(pl)
     for f in tones:
         if f >= 0.5 * pl.fs:
-            raise YkgenError(f"tone {f:g} Hz is above the Nyquist frequency {0.5 * pl.fs:g} Hz", file, "youla.tones_hz")
+            raise YkgenError(f"tone {f:g} Hz is at or above the Nyquist frequency {0.5 * pl.fs:g} Hz", file,
+                             "youla.tones_hz")
     fc = float(np.sqrt(min(tones) * max(tones)))  # the bases' "auto": the tones' geometric mean
     pole = y["laguerre_pole"]
     if pole == cfgmod.AUTO:
@@ -172,8 +175,6 @@ def build(cfg, base=".", file=None, plant=None):
                              "(or simulation.noise_std), or leave adaptation.forgetting_min out", file,
                              "adaptation.noise_std")
         n_win = a["forgetting_window_s"] * pl.fs
-        if n_win < 1.0:
-            raise YkgenError(f"shorter than one sample ({1e3 / pl.fs:g} ms)", file, "adaptation.forgetting_window_s")
         # 1/lambda_k = 1 + (1 - lambda) s_k / sigma^2 within [1/lambda, 1/lambda_min]: to first
         # order lambda_k = 1 - (1 - lambda) s_k / sigma^2, and no division at run time
         vf = {"inv_lambda_min": 1.0 / a["forgetting_min"], "a": 1.0 / n_win,
@@ -198,6 +199,35 @@ def build(cfg, base=".", file=None, plant=None):
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
                   int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf)
+
+
+#: The lowest frequency a design key may name, as a fraction of the sample rate: below it the
+#: poles it places are within 1e-4 of z = 1 and the design's matrices are singular in float64.
+MIN_FREQUENCY_FRACTION = 1e-5
+
+
+def _check_rates(cfg, pl, file):
+    """Frequencies between fs * MIN_FREQUENCY_FRACTION and Nyquist, time constants of at least
+    two sample periods: outside these the design's poles sit on z = 0 or z = 1."""
+    nyq, lo = 0.5 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs
+    for key in ("central.reference_frequency_hz", "youla.kautz_frequency_hz", "youla.filter_corner_hz"):
+        sect, k = key.split(".")
+        f = cfg[sect][k]
+        if f == cfgmod.AUTO:
+            continue
+        if not lo <= f < nyq:
+            raise YkgenError(f"must lie between {lo:g} Hz (fs x {MIN_FREQUENCY_FRACTION:g}) and the Nyquist "
+                             f"frequency {nyq:g} Hz, got {f:g}", file, key)
+    for key in ("central.observer_time_constant_s", "central.regulator_time_constant_s",
+                "adaptation.forgetting_window_s", "safety.resume_holdoff_s"):
+        sect, k = key.split(".")
+        t = cfg[sect][k]
+        if t is None or (k == "resume_holdoff_s" and t == 0):
+            continue
+        if t < (1.0 if k in ("forgetting_window_s", "resume_holdoff_s") else 2.0) * pl.dt:
+            n = 1 if k in ("forgetting_window_s", "resume_holdoff_s") else 2
+            raise YkgenError(f"must be at least {n} sample period{'s' if n > 1 else ''} ({n * pl.dt * 1e3:g} ms), "
+                             f"got {t:g} s", file, key)
 
 
 def default_tones(pl):

@@ -7,13 +7,10 @@ Output of ``generate(design, outdir)`` (deterministic: the same design gives the
     NAME.json          the serialized design the templates render from; its sha256 is
                        NAME_DESIGN_HASH in NAME.h
     NAME.cmake         a CMake fragment; README.md for the firmware engineer
-Files are written to a temporary directory beside ``outdir`` and renamed into place.
+Files are written beside ``outdir`` and swapped in whole (ykgen.outputs).
 """
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from importlib import resources
 from pathlib import Path
 
@@ -23,6 +20,7 @@ import numpy as np
 from . import __version__
 from .design import coefficients, linear_matrix
 from .errors import YkgenError
+from .outputs import check_dir, staged_dir
 from .reference import DTYPES
 
 RUNTIME_FILES = ("ykrt.h",)
@@ -202,7 +200,7 @@ def render(design, precision=None):
                tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
                reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0)
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
-                             undefined=jinja2.StrictUndefined, autoescape=False)
+                             undefined=jinja2.StrictUndefined, autoescape=False, finalize=_inert)
     files = {
         f"{name}.h": env.get_template("header.h.j2").render(**ctx),
         f"{name}.c": env.get_template("source.c.j2").render(**ctx),
@@ -213,6 +211,21 @@ def render(design, precision=None):
     for f in RUNTIME_FILES:
         files[f] = resources.files("ykgen.c_runtime").joinpath(f).read_text()
     return files
+
+
+# What no value pasted into C, CMake or Markdown may hold: an end or start of a comment, a line
+# break (a CMake or // comment ends there), a backslash (line continuation), a quote, or a
+# trigraph (gcc -std=c99 reads ??/ as a backslash).
+_UNSAFE = ("*/", "/*", "\n", "\r", "\\", '"', "??", "`")
+
+
+def _inert(value):
+    """jinja2's finalize: every interpolated value is checked to be inert text."""
+    text = str(value)
+    if not text.isascii() or not text.isprintable() or any(u in text for u in _UNSAFE):
+        raise YkgenError(f"refusing to paste {text[:40]!r} into the generated files: it is not plain "
+                         "printable ASCII without quotes, backslashes or comment markers")
+    return text
 
 
 def memory(ctx, arrays, consts):
@@ -260,39 +273,13 @@ def flop_count(c):
     return int(total)
 
 
-def swap_in(tmp, out, parent):
-    """Put the complete directory ``tmp`` at ``out``: an existing ``out`` is moved aside
-    first and removed only after the rename, so ``out`` is never half-written."""
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
-        os.rename(out, old / "x")
-        os.rename(tmp, out)
-        shutil.rmtree(old)
-    else:
-        os.rename(tmp, out)
-
-
 def generate(design, outdir, precision=None):
-    """Render and write atomically: a temporary directory beside ``outdir``, then a rename.
-    An existing ``outdir`` is replaced only once the new files are complete."""
-    files = render(design, precision)
+    """Render, then write through :func:`ykgen.outputs.staged_dir`: ``outdir`` must be new,
+    empty or an unchanged earlier output of ``ykgen generate``; it is replaced in one step."""
     out = Path(outdir)
-    parent = out.parent if str(out.parent) else Path(".")
-    if out.exists() and not out.is_dir():
-        raise YkgenError(f"cannot write '{out}': it exists and is not a directory")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)  # like mkdir -p: -o build/gen/strut just works
-    except OSError as e:
-        raise YkgenError(f"cannot write '{out}': cannot create '{parent}' ({e.strerror})") from None
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-    except OSError as e:
-        raise YkgenError(f"cannot write '{out}': {e.strerror}") from None
-    try:
+    check_dir(out, "generate", "the generated code")  # before the work of rendering
+    files = render(design, precision)
+    with staged_dir(out, "generate", "the generated code", {"design": design.name}) as tmp:
         for fname, text in files.items():
             (tmp / fname).write_text(text)
-        swap_in(tmp, out, parent)
-    except OSError as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise YkgenError(f"cannot write '{out}': {e.strerror}") from None
     return sorted(files)

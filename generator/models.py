@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import MAX_RATE_HZ
 from .errors import YkgenError
 from .plant import from_ss, from_tf
 
@@ -48,24 +49,53 @@ def _load_vars(path, file):
     raise YkgenError(f"model file '{path}': unsupported type '{suffix}' (use .npz or .mat)", file)
 
 
+def _numbers(v, what, name, file, key):
+    """The numbers of a model variable; strings, booleans and tables are refused (numpy would
+    convert "0.5" silently)."""
+    def bad(x):
+        return isinstance(x, (str, bytes, bool, dict)) or (isinstance(x, list) and any(bad(y) for y in x))
+    if bad(v):
+        raise YkgenError(f"{what}: {name} must hold numbers only", file, f"{key}.{name}" if key else None)
+    a = np.asarray(v)
+    if a.dtype.kind not in "iuf":
+        raise YkgenError(f"{what}: {name} must hold real numbers only (found {a.dtype})", file,
+                         f"{key}.{name}" if key else None)
+    return a.astype(float)
+
+
 def _dt_of(d, names, what, file, key):
-    if names.get("dt") in d:
-        return float(np.asarray(d[names["dt"]]).ravel()[0])
-    for k in ("dt", "Ts"):
+    def scalar(k):
+        a = _numbers(d[k], what, k, file, key).ravel()
+        if a.size != 1:
+            raise YkgenError(f"{what}: {k} must be one number, got {a.size}", file, key)
+        return float(a[0])
+    for k in ([names["dt"]] if names.get("dt") in d else []) + ["dt", "Ts"]:
         if k in d:
-            return float(np.asarray(d[k]).ravel()[0])
-    if "sample_rate_hz" in d:
-        fs = float(np.asarray(d["sample_rate_hz"]).ravel()[0])
-        if not fs > 0:
-            raise YkgenError(f"{what}: sample_rate_hz must be positive", file, key)
+            dt = scalar(k)
+            break
+    else:
+        if "sample_rate_hz" not in d:
+            raise YkgenError(f"{what}: no sampling period (give dt, Ts or sample_rate_hz)", file, key)
+        fs = scalar("sample_rate_hz")
+        if not (np.isfinite(fs) and 1.0 <= fs <= MAX_RATE_HZ):
+            raise YkgenError(f"{what}: sample_rate_hz must lie between 1 Hz and {MAX_RATE_HZ:g} Hz, got {fs:g}",
+                             file, key)
         return 1.0 / fs
-    raise YkgenError(f"{what}: no sampling period (give dt, Ts or sample_rate_hz)", file, key)
+    if not (np.isfinite(dt) and 1.0 / MAX_RATE_HZ <= dt <= 1.0):
+        raise YkgenError(f"{what}: the sampling period must lie between {1 / MAX_RATE_HZ:g} s and 1 s, got {dt:g}",
+                         file, key)
+    return dt
 
 
 def from_source(src, what, file=None, key=None, base_dir=".", delay=False):
     """A model from a design-file table (see the module docstring)."""
-    names = dict(src.get("variables", {}) or {})
+    names = src.get("variables", {}) or {}
+    if not (isinstance(names, dict) and all(isinstance(v, str) for v in names.values())):
+        raise YkgenError(f"{what}: variables must be a table of variable names, e.g. {{num = \"Bp\"}}", file,
+                         f"{key}.variables" if key else None)
     if "file" in src:
+        if not isinstance(src["file"], str) or not src["file"]:
+            raise YkgenError(f"{what}: file must be a file name", file, f"{key}.file" if key else None)
         path = Path(base_dir) / src["file"]
         d = _load_vars(path, file)
         where = f"{what} (from {path.name})"
@@ -74,6 +104,9 @@ def from_source(src, what, file=None, key=None, base_dir=".", delay=False):
             raise YkgenError(f"give either file or inline numbers, not both (also: {', '.join(extra)})", file, key)
     else:
         d = {k: v for k, v in src.items() if k != "variables"}
+        for k in ("num", "den", "A", "B", "C", "D"):
+            if k in d:
+                d[k] = _numbers(d[k], what, k, file, key)
         where = what
     try:
         dt = _dt_of(d, names, where, file, key)

@@ -104,7 +104,44 @@ def from_ss(A, B, C, D=0.0, dt=None, what="model", file=None, delay=False):
         A = np.block([[A, B.reshape(n, 1)], [np.zeros((1, n)), np.zeros((1, 1))]])
         B = np.concatenate([np.zeros(n), [1.0]])
         C = np.concatenate([C, [d]])
-    return StateSpace(A, B, C, float(dt))
+    return check_model(StateSpace(A, B, C, float(dt)), what, file)
+
+
+#: The largest model order ykgen designs for: the design's frequency-domain sums grow with the
+#: cube of the order, 13 s at order 64 and 68 s at 120 (benchmarks/bench_order.py).
+MAX_ORDER = 64
+#: Coefficients and the peak gain of a model stay within 1e+/-MAX_EXPONENT, so that the
+#: design's products (squares of gains in the LQR weight, Gramians) cannot overflow float64.
+MAX_EXPONENT = 100
+
+
+def check_model(ss, what="model", file=None):
+    """Refuse a model ykgen cannot design for, with the reason: too large an order, numbers so
+    large or small that the design's products overflow, or a pole on or outside the unit circle
+    (ykgen designs for stable structures; the central controller's noise model and every
+    analysis take the open loop's steady state)."""
+    n = ss.n
+    if n > MAX_ORDER:
+        raise YkgenError(f"{what}: order {n} is above {MAX_ORDER}, the largest ykgen designs for; reduce "
+                         "it first (e.g. control.balred(sys, order))", file)
+    big = max(float(np.max(np.abs(x))) for x in (ss.A, ss.B, ss.C))
+    if big > 10.0 ** MAX_EXPONENT:
+        raise YkgenError(f"{what}: a coefficient of {big:.3g} is beyond 1e{MAX_EXPONENT}; rescale the model's "
+                         "input or output units", file)
+    poles = np.linalg.eigvals(ss.A)
+    worst = poles[np.argmax(np.abs(poles))]
+    if not abs(worst) < 1.0 - 1e-12:
+        where = f"z = {worst.real:.6g}" + (f" {'+' if worst.imag >= 0 else '-'} {abs(worst.imag):.6g}j" if worst.imag else "")
+        raise YkgenError(f"{what}: a pole at {where} (|z| = {abs(worst):.9g}) is on or outside the unit circle; "
+                         "ykgen designs for stable structures (give the model of the structure without "
+                         "integrators or unstable modes)", file)
+    with np.errstate(all="ignore"):
+        f = np.geomspace(1e-3 / ss.dt, 0.5 / ss.dt, 400)
+        peak = float(np.max(np.abs(ss.freqresp(f))))
+    if not (np.isfinite(peak) and 10.0 ** -MAX_EXPONENT < peak < 10.0 ** MAX_EXPONENT):
+        raise YkgenError(f"{what}: its peak gain ({peak:.3g}) is beyond 1e+/-{MAX_EXPONENT}; rescale the "
+                         "model's input or output units", file)
+    return ss
 
 
 def from_tf(num, den, dt, what="model", file=None, delay=False):

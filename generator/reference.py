@@ -239,6 +239,10 @@ class Regulator:
     def output(self):
         return self.u
 
+    def clear_status(self, bits):
+        """NAME_clear_status(): the given bits only."""
+        self.status &= ~int(bits) & 0xFFFFFFFF
+
     def _sat(self, u):
         if u > self.u_max:
             return self.u_max

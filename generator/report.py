@@ -10,10 +10,7 @@ and the H-infinity baseline of the paper's Section 4.2 when slycot is installed.
 import copy
 import html
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -345,43 +342,14 @@ def _table1(name, metrics):
 
 def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre", "kautz"), hinf=True):
     """Write report.html, report.md, report.json and the PNG figures into ``outdir``
-    (atomically: a temporary directory beside it, then a rename). ``segment_s`` shortens every
+    (written beside it and swapped in whole, ykgen.outputs; ``outdir`` must be new, empty or
+    an unchanged earlier report). ``segment_s`` shortens every
     scenario segment (quick reports and tests)."""
-    d = design
-    out = Path(outdir)
-    if out.exists() and not out.is_dir():
-        raise YkgenError(f"cannot write the report to '{out}': it exists and is not a directory")
-    if out.exists() and any(out.iterdir()) and not (out / "report.json").exists():
-        # never delete a user's directory: only an empty one or an earlier report is replaced
-        raise YkgenError(f"cannot write the report to '{out}': it is a directory that holds no earlier "
-                         "report (report.json); give a new or empty directory")
-    if Path.cwd().resolve().is_relative_to(out.resolve()):
-        raise YkgenError(f"cannot write the report to '{out}': it is the current directory or holds it")
-    parent = out.parent if str(out.parent) else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-        os.chmod(tmp, 0o777 & ~_umask())
-    except OSError as e:
-        raise YkgenError(f"cannot write the report to '{out}': {e.strerror}") from None
+    from .outputs import staged_dir
     prog = Progress(progress)
-    try:
-        doc = _build(d, tmp, segment_s, prog, bases, hinf)
-        from .emit import swap_in
-        swap_in(tmp, out, parent)
-    except OSError as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise YkgenError(f"cannot write the report to '{out}': {e.strerror}") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with staged_dir(outdir, "report", "the report", {"design": design.name}) as tmp:
+        doc = _build(design, tmp, segment_s, prog, bases, hinf)
     return doc
-
-
-def _umask():
-    m = os.umask(0)
-    os.umask(m)
-    return m
 
 
 TOLERANCE_SCALES = (("frequency", (0.9, 0.95, 0.98, 0.99, 1.01, 1.02, 1.05, 1.1)),

@@ -102,6 +102,13 @@ FAULTS = {
 }
 
 
+# A run holds every sample's signals in memory: 228 bytes a sample at its peak (measured with
+# tracemalloc on a 10 s strut run), so MAX_SAMPLES bounds a run to about 0.5 GB (and about
+# 200 s of the reference's time at 100 us a sample).
+MAX_SAMPLES = 2_000_000
+BYTES_PER_SAMPLE = 228
+
+
 def scenario_names(design, faults=False):
     """The paper's scenarios and the design's own; with ``faults``, the fault scenarios too."""
     names = list(BUILTIN) + [n for n in design.config.get("scenarios", {}) if n not in BUILTIN]
@@ -162,10 +169,20 @@ def scenario(design, name):
     else:
         raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design, True))}")
     nyq = 0.5 * design.plant.fs
+    where = dict(file=design.source or None, key=f"scenarios.{name}") if name in user else {}
     for seg in segs:
         for f in seg:
             if f >= nyq:
-                raise YkgenError(f"scenario '{name}': tone {f:g} Hz is above the Nyquist frequency {nyq:g} Hz")
+                raise YkgenError(f"scenario '{name}': tone {f:g} Hz is at or above the Nyquist frequency "
+                                 f"{nyq:g} Hz", **where)
+    n = int(round(seg_s * design.plant.fs))
+    if n < 1:
+        raise YkgenError(f"scenario '{name}': its segments are shorter than one sample", **where)
+    if n * len(segs) > MAX_SAMPLES:
+        raise YkgenError(f"scenario '{name}': {n * len(segs):.3g} samples ({seg_s * len(segs):g} s at "
+                         f"{design.plant.fs:g} Hz) is more than the {MAX_SAMPLES:.0e} a run holds in memory "
+                         f"(about {MAX_SAMPLES * BYTES_PER_SAMPLE / 1e9:.1f} GB); split it into shorter scenarios",
+                         **where)
     for f in faults:
         if f.end_s > seg_s * len(segs) + 1e-9:
             raise YkgenError(f"scenario '{name}': the {f.kind} fault ends at {f.end_s:g} s, after the "

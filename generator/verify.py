@@ -20,6 +20,9 @@ from .errors import YkgenError
 from .reference import DTYPES, Regulator
 
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
+# the work a verify run may ask for: its random sequences are held in memory whole
+MAX_RANDOM_RUNS = 100
+MAX_RANDOM_SAMPLES = 1_000_000
 _counter = itertools.count()
 
 
@@ -62,19 +65,21 @@ void {name}_update({name}_t *s, {R} y);
 void {name}_set_adaptation({name}_t *s, int mode);
 void {name}_reset_adaptation({name}_t *s);
 uint32_t {name}_status(const {name}_t *s);
+void {name}_clear_status({name}_t *s, uint32_t bits);
 """)
     modname = f"_ykv_{name}_{os.getpid()}_{next(_counter)}"
-    tmp = Path(tempfile.mkdtemp(prefix="ykgen-verify-"))
     ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{name}.c")],
                    include_dirs=[str(directory)], extra_compile_args=CFLAGS,
                    extra_link_args=["-Wl,-Bsymbolic"])
-    try:
-        so = ffi.compile(tmpdir=str(tmp), verbose=False)
-    except Exception as e:  # the compiler's message is in the exception
-        raise YkgenError(f"compiling '{directory / (name + '.c')}' failed: {e}") from None
-    spec = importlib.util.spec_from_file_location(modname, so)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    # the build directory goes once the module is loaded: the mapped library outlives its file
+    with tempfile.TemporaryDirectory(prefix="ykgen-verify-") as tmp:
+        try:
+            so = ffi.compile(tmpdir=tmp, verbose=False)
+        except Exception as e:  # the compiler's message is in the exception
+            raise YkgenError(f"compiling '{directory / (name + '.c')}' failed: {e}") from None
+        spec = importlib.util.spec_from_file_location(modname, so)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
     return mod.ffi, mod.lib, dm
 
 
@@ -112,6 +117,9 @@ class CRegulator:
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
+
+    def clear_status(self, bits):
+        getattr(self.lib, f"{self.name}_clear_status")(self.s, bits)
 
     def reset_adaptation(self):
         getattr(self.lib, f"{self.name}_reset_adaptation")(self.s)
@@ -304,10 +312,14 @@ def diff_dir(fresh, directory):
     directory = Path(directory)
     for fname, text in sorted(fresh.items()):
         p = directory / fname
-        if not p.exists():
-            out.append(f"{p}: missing")
+        if not p.is_file():
+            out.append(f"{p}: {'not a file' if p.exists() else 'missing'}")
             continue
-        have = p.read_text().splitlines()
+        try:
+            have = p.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as e:
+            out.append(f"{p}: unreadable ({e.__class__.__name__})")
+            continue
         want = text.splitlines()
         for i, (a, b) in enumerate(itertools.zip_longest(have, want), start=1):
             if a != b:

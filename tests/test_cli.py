@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+from ykgen import config
 from ykgen.cli import main
 
 
@@ -75,7 +76,7 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting = 1.5"), ["adaptation.forgetting", "<= 1"]),
     (BASE.format(plant='example = "strut"', extra="[youla]\nbasis = \"fourier\""), ["youla.basis", "must be one of"]),
     (BASE.format(plant='example = "strut"', extra="[central]\ncontrol_weight = nan"), ["central.control_weight", "finite"]),
-    ('name = "int"\n[plant]\nexample = "strut"', ["name", "not a valid C identifier"]),
+    ('name = "int"\n[plant]\nexample = "strut"', ["name", "is a C keyword"]),
     ('name = "t"\n[plant]\n', ["plant", "names no plant"]),
     ("name = [", ["not valid TOML"]),
     (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0\n[plant.primary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 2000.0", extra=""), ["sampling-rate mismatch"]),
@@ -92,11 +93,11 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[youla]\ntones_hz = [1500.0]"), ["youla.tones_hz", "Nyquist"]),
     (BASE.format(plant='example = "strut"', extra="[youla]\ntones_hz = []"), ["youla.tones_hz", "at least 1"]),
     (BASE.format(plant='example = "strut"', extra="[central]\nreference_frequency_hz = 5000.0"), ["central.reference_frequency_hz", "Nyquist"]),
-    (BASE.format(plant='example = "strut"', extra="[actuator]\nsaturation = -1.0"), ["actuator.saturation", "> 0"]),
-    (BASE.format(plant='example = "strut"', extra="[adaptation]\np0 = 0.0"), ["adaptation.p0", "> 0"]),
+    (BASE.format(plant='example = "strut"', extra="[actuator]\nsaturation = -1.0"), ["actuator.saturation", ">= 1e-12"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\np0 = 0.0"), ["adaptation.p0", ">= 1e-12"]),
     (BASE.format(plant='example = "strut"', extra="[realization]\nkind = \"sparse\""), ["realization.kind", "must be one of"]),
     (BASE.format(plant='example = "strut"', extra="[simulation]\nadc_bits = 40"), ["simulation.adc_bits", "<= 32"]),
-    (BASE.format(plant='example = "strut"', extra="[safety]\ntheta_limit = 0.0"), ["safety.theta_limit", "> 0"]),
+    (BASE.format(plant='example = "strut"', extra="[safety]\ntheta_limit = 0.0"), ["safety.theta_limit", ">= 1e-12"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = \"a\""), ["scenarios.x.segments", "non-empty list"]),
     (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nbogus = 1"), ["scenarios.x.bogus", "unknown key"]),
     (BASE.format(plant='example = "strut"\n[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\nsample_rate_hz = 1000.0', extra=""), ["plant", "not both"]),
@@ -119,9 +120,42 @@ BAD = [
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nregularization = -1.0"), ["adaptation.regularization", ">= 0"]),
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.995"), ["adaptation.forgetting_min", "must not exceed"]),
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.95\nforgetting_window_s = 0.0001"),
-     ["adaptation.forgetting_window_s", "shorter than one sample"]),
+     ["adaptation.forgetting_window_s", "at least 1 sample period"]),
     (BASE.format(plant='example = "strut"', extra="[adaptation]\nforgetting_min = 0.95\nregularization = 0.0\n[simulation]\nnoise_std = 0.0"),
      ["adaptation.noise_std", "variable forgetting needs"]),
+    # numbers a design cannot stand, models it cannot design for, and work it cannot hold
+    (BASE.format(plant='example = "strut"', extra="[central]\nobserver_time_constant_s = 0.0"),
+     ["central.observer_time_constant_s", "> 0"]),
+    (BASE.format(plant='example = "strut"', extra="[central]\nregulator_time_constant_s = 1e-300"),
+     ["central.regulator_time_constant_s", "at least 2 sample periods"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\nfilter_corner_hz = 1e-300"), ["youla.filter_corner_hz", "must lie between"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nnoise_std = 1e-300"), ["adaptation.noise_std", ">= 1e-12"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nnoise_std = 1e300"), ["adaptation.noise_std", "<= 1e+06"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\np0 = 1e-320"), ["adaptation.p0", ">= 1e-12"]),
+    (BASE.format(plant='example = "strut"', extra="[adaptation]\nd_max = 1e39"), ["adaptation.d_max", "<= 1e+12"]),
+    (BASE.format(plant='example = "strut"', extra="[safety]\nmeasurement_limit = 1e30"), ["safety.measurement_limit", "<= 1e+08"]),
+    (BASE.format(plant='example = "strut"', extra="[safety]\nmeasurement_limit = 1e-300"), ["safety.measurement_limit", ">= 1e-12"]),
+    (BASE.format(plant='example = "strut"', extra="[actuator]\nsaturation = 1e-300"), ["actuator.saturation", ">= 1e-12"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\ntones_hz = [35.0, 35.0]"), ["youla.tones_hz", "35 more than once"]),
+    (BASE.format(plant='example = "strut"', extra="[youla]\ntones_hz = [1000.0]"), ["youla.tones_hz", "at or above the Nyquist"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -1.0]\nsample_rate_hz = 1000.0", extra=""),
+     ["plant.secondary", "pole at z = 1", "on or outside the unit circle"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, 0.0, 1.0]\nsample_rate_hz = 1000.0", extra=""),
+     ["plant.secondary", "on or outside the unit circle"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\ndt = 5e-324", extra=""),
+     ["plant.secondary", "sampling period must lie between"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1.0]\nden = [1.0, -0.5]\ndt = \"0.001\"", extra=""),
+     ["plant.secondary.dt", "numbers only"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, 1e308]\nden = [1.0, -0.5]\ndt = 0.001", extra=""),
+     ["plant.secondary", "beyond 1e100"]),
+    (BASE.format(plant="[plant.secondary]\nnum = [0.0, \"1\"]\nden = [1.0, -0.5]\ndt = 0.001", extra=""),
+     ["plant.secondary.num", "numbers only"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 2e5"),
+     ["scenarios.x", "more than the 2e+06"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0]]\nduration_s = 1e9"),
+     ["scenarios.x.duration_s", "<= 1e+06"]),
+    (BASE.format(plant='example = "strut"', extra="[scenarios.x]\nsegments = [[50.0, 50.0]]"), ["scenarios.x.segments", "more than once"]),
+    ("a = " + "[" * 100000 + "]" * 100000, ["nested too deeply"]),
 ]
 
 
@@ -155,16 +189,15 @@ def test_corpus_case_in_a_real_process(tmp_path):
 
 
 def test_model_file_errors(tmp_path, capsys):
-    # not stabilizable: an unstable mode the command does not reach
+    # unstable modes (one the command does not reach, one the measurement does not see)
     _npz(tmp_path, "ns.npz", A=np.diag([1.2, 0.5]), B=np.array([[0.0], [1.0]]), C=np.array([[1.0, 1.0]]), D=0.0, dt=1e-3)
-    # not detectable: an unstable mode the measurement does not see
     _npz(tmp_path, "nd.npz", A=np.diag([1.2, 0.5]), B=np.array([[1.0], [1.0]]), C=np.array([[0.0, 1.0]]), D=0.0, dt=1e-3)
     _npz(tmp_path, "nan.npz", A=np.array([[np.nan]]), B=np.array([[1.0]]), C=np.array([[1.0]]), D=0.0, dt=1e-3)
     _npz(tmp_path, "shape.npz", A=A2, B=np.ones((3, 1)), C=np.ones((1, 2)), D=0.0, dt=1e-3)
     scipy.io.savemat(tmp_path / "ff.mat", {"A": A2, "B": np.ones((2, 1)), "C": np.ones((1, 2)), "D": 0.5, "Ts": 1e-3})
     (tmp_path / "junk.mat").write_bytes(b"not a mat file")
     cases = {
-        "ns.npz": "not stabilizable", "nd.npz": "not detectable", "nan.npz": "non-finite",
+        "ns.npz": "pole at z = 1.2", "nd.npz": "on or outside the unit circle", "nan.npz": "non-finite",
         "shape.npz": "B must be 2x1", "ff.mat": "direct feedthrough", "junk.mat": "cannot read model file",
         "missing.npz": "does not exist",
     }
@@ -211,3 +244,104 @@ def test_bad_input_corpus_is_documented_and_large_enough():
     m = re.search(r"design files, (\d+) cases", doc)
     assert m and int(m.group(1)) == len(BAD)
     assert len(BAD) + 7 >= 40
+
+
+EXTREMES = [0, -1, float("nan"), 1e308, -1e308, 1e-308, 1e-320, "1"]
+
+
+def _toml(v):
+    return '"1"' if isinstance(v, str) else ("nan" if v != v else repr(v))
+
+
+NUMERIC_KEYS = [(s, k) for s, keys in config.SCHEMA.items() for k, (chk, _) in keys.items()
+                if chk.__qualname__.startswith("_num.")]
+
+
+@pytest.mark.parametrize("section,key", NUMERIC_KEYS)
+def test_every_numeric_key_at_its_extremes(tmp_path, capsys, section, key):
+    """0, negative, NaN, +/-1e308, 1e-308, 1e-320 and a string: either a working design or
+    exit 2 with one line that names the file and the key; never a traceback."""
+    full = f"{section}.{key}" if section else key
+    for v in EXTREMES:
+        if section == "":
+            text = f'{key} = {_toml(v)}\n[plant]\nexample = "strut"\n'
+        elif section == "plant":
+            text = f'name = "t"\n[plant]\nexample = "strut"\n{key} = {_toml(v)}\n'
+        else:
+            text = f'name = "t"\n[plant]\nexample = "strut"\n[{section}]\n{key} = {_toml(v)}\n'
+        p = _write(tmp_path, text)
+        code, _, err = run_here(capsys, "design", p)
+        assert code in (0, 2), (full, v, err)
+        if code == 2:
+            assert len(err.strip().splitlines()) == 1 and str(p) in err and full in err, (v, err)
+
+
+SCENARIO_NUMBERS = ["duration_s", "settle_s", "amplitude", "noise_std", "plant_frequency_scale", "plant_damping_scale"]
+FAULT_NUMBERS = ["start_s", "duration_s", "value", "period"]
+MODEL_NUMBERS = ["dt", "num", "den"]
+
+
+def test_scenario_fault_and_model_numbers_at_their_extremes(tmp_path):
+    from ykgen import design as D, simulate as S
+    from ykgen.errors import YkgenError
+    cases = []
+    for k in SCENARIO_NUMBERS:
+        cases += [(f"[scenarios.x]\nsegments = [[50.0]]\n{k} = {_toml(v)}", f"scenarios.x") for v in EXTREMES]
+    for k in FAULT_NUMBERS:
+        f = {"kind": '"spike"', "start_s": "1.0", "duration_s": "1.0"}
+        cases += [("[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{"
+                   + ", ".join(f"{a} = {b}" for a, b in {**f, k: _toml(v)}.items()) + "}]", "scenarios.x.faults")
+                  for v in EXTREMES]
+    for k in MODEL_NUMBERS:
+        m = {"num": "[0.0, 1.0]", "den": "[1.0, -0.5]", "dt": "0.001"}
+        for v in EXTREMES:
+            mm = dict(m, **{k: _toml(v) if k == "dt" else f"[{'0.0' if k == 'num' else '1.0'}, {_toml(v)}]"})
+            cases.append(("", "plant.secondary", "[plant.secondary]\n" + "\n".join(f"{a} = {b}" for a, b in mm.items())))
+    for case in cases:
+        extra, where = case[0], case[1]
+        plant = case[2] if len(case) > 2 else 'example = "strut"'
+        p = _write(tmp_path, BASE.format(plant=plant, extra=extra))
+        try:
+            d = D.load_design(p)
+            if "scenarios" in extra:
+                S.scenario(d, "x")
+        except YkgenError as e:
+            assert str(p) in str(e) and where in str(e), (extra, plant, str(e))
+            assert "\n" not in str(e)
+
+
+def test_the_documented_ranges_are_the_checked_ones():
+    import re
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "design-file.md").read_text()
+    table = dict(re.findall(r"^\| `([\w.]+)` \| ((?:an integer )?(?:in [\[(].*?[\])]|[<>]=? \S+)) \|$", doc, re.M))
+    assert table == config.numeric_ranges()
+
+
+@pytest.mark.parametrize("args,frag", [
+    (["verify", "strut", "--random-samples", "0"], "--random-samples must be positive"),
+    (["verify", "strut", "--random-samples", "100000000"], "--random-samples must be at most 1e+06"),
+    (["verify", "strut", "--random", "-1"], "--random must be non-negative"),
+    (["verify", "strut", "--random", "1000"], "--random must be at most 100"),
+    (["size", "strut", "--clock-hz", "nan"], "--clock-hz must be positive and finite, got nan"),
+    (["size", "strut", "--clock-hz", "-5"], "--clock-hz must be positive"),
+    (["size", "strut", "--fraction", "0"], "--fraction must be positive"),
+    (["size", "strut", "--fraction", "2"], "--fraction must be at most 1"),
+    (["size", "strut", "--seconds", "inf"], "--seconds must be positive and finite"),
+    (["size", "strut", "--budget-cycles", "nan"], "--budget-cycles must be positive"),
+    (["pil", "strut", "--target", "cortex-m4f", "--seconds", "0"], "--seconds must be positive"),
+    (["report", "strut", "-o", "r", "--segment-seconds", "nan"], "--segment-seconds must be positive"),
+])
+def test_bad_options(tmp_path, capsys, monkeypatch, args, frag):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_here(capsys, *args)
+    assert code == 2 and frag in err and len(err.strip().splitlines()) == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_order_above_the_bound_is_refused(tmp_path, capsys):
+    from ykgen.plant import MAX_ORDER, random_stable
+    g = random_stable(300, seed=1)
+    _npz(tmp_path, "big.npz", A=g.A, B=g.B.reshape(-1, 1), C=g.C.reshape(1, -1), D=0.0, dt=g.dt)
+    p = _write(tmp_path, BASE.format(plant='[plant.secondary]\nfile = "big.npz"', extra=""))
+    code, _, err = run_here(capsys, "design", p)
+    assert code == 2 and f"order 300 is above {MAX_ORDER}" in err and "plant.secondary" in err, err

@@ -287,8 +287,8 @@ void ud(int n, float *U, float *D, const float *phi, float il, float dm, float *
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--prefix", "1abc"], "not a valid C identifier"),
-    (["--prefix", "static"], "not a valid C identifier"),
+    (["--prefix", "1abc"], "not a valid prefix"),
+    (["--prefix", "static"], "is a C keyword"),
 ])
 def test_generate_bad_input(tmp_path, args, msg):
     out = tmp_path / "out"

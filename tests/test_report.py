@@ -138,7 +138,7 @@ def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
     (mine / "data.txt").write_text("keep me")
     assert main(["report", "strut", "-o", str(tmp_path / "f")]) == 2
     assert main(["report", "strut", "-o", str(mine)]) == 2
-    assert "holds no earlier report" in capsys.readouterr().err
+    assert "holds files ykgen did not write" in capsys.readouterr().err
     assert (mine / "data.txt").read_text() == "keep me"
     monkeypatch.chdir(mine)
     assert main(["report", "strut", "-o", "."]) == 2
@@ -151,10 +151,11 @@ def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
 def test_an_earlier_report_is_replaced_and_the_parent_created(tmp_path):
     d = D.load_design("strut")
     out = tmp_path / "a" / "b" / "rep"
-    R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
-    (out / "stale.png").write_bytes(b"old")
+    R.build(D.load_design("strut", {"adaptation.forgetting": 0.98}), out, segment_s=0.5, progress=False,
+            bases=("kautz",), hinf=False)
+    first = (out / "report.json").read_text()
     doc = R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
-    assert not (out / "stale.png").exists() and (out / "report.json").exists()
+    assert (out / "report.json").read_text() != first
     assert sorted(p.name for p in out.parent.iterdir()) == ["rep"]
     assert doc["scenarios"]["case1"]["precision"] == d.precision
 
