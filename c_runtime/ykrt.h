@@ -18,8 +18,20 @@
 #error "define YKRT_REAL (float or double) before including ykrt.h"
 #endif
 
-/* gcc does not implement this pragma (it warns under -Wall) and needs -ffp-contract=off. */
-#if !defined(__GNUC__) || defined(__clang__)
+/* Bit-exactness needs IEEE arithmetic: fast-math reorders and drops operations. */
+#if defined(__FAST_MATH__)
+#error "ykgen regulators need IEEE arithmetic: compile without -ffast-math (docs/verify.md)"
+#endif
+
+/* No fused multiply-add, whatever the command line says where the compiler allows it: gcc
+   ignores the STDC pragma (and warns) but takes its optimize pragma for every function after
+   it, -ffp-contract=fast included; clang takes its own pragma, except under
+   -ffp-contract=fast, which disregards pragmas (docs/verify.md lists the flags). */
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#elif defined(__GNUC__)
+#pragma GCC optimize ("fp-contract=off")
+#else
 #pragma STDC FP_CONTRACT OFF
 #endif
 
@@ -63,8 +75,12 @@ static void ykrt_modal_step(int np, int nr, int nd, const ykrt_real *re, const y
     for (i = 0; i < np; ++i) {
         const ykrt_real xe = x[2 * i];
         const ykrt_real xo = x[2 * i + 1];
+        /* x_o's row as an addition of -w x_e (the same bits as subtracting w x_e): gcc's
+           vectorizer fuses the add/subtract pair of the rows into vfmaddsub even under
+           -ffp-contract=off (gcc 12, -O3 with FMA); two additions it leaves alone */
+        const ykrt_real nim = -im[i];
         ykrt_real ne = re[i] * xe + im[i] * xo;
-        ykrt_real no = re[i] * xo - im[i] * xe;
+        ykrt_real no = re[i] * xo + nim * xe;
         ne = ne + b1[2 * i] * s1;
         no = no + b1[2 * i + 1] * s1;
         if (b2) {

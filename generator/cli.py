@@ -131,6 +131,13 @@ def cmd_verify(args):
     _check_json(args.json, "verify")
     _positive(args.random, "--random", at_most=ver.MAX_RANDOM_RUNS, zero_ok=True)
     _positive(args.random_samples, "--random-samples", at_most=ver.MAX_RANDOM_SAMPLES)
+    matrix_wanted = bool(args.matrix or args.cc or args.cflags)
+    if matrix_wanted:
+        from .matrix import compilers
+        found = compilers()
+        for c in args.cc or []:
+            if c not in found:
+                raise YkgenError(f"--cc {c}: not found (known: gcc, clang, zig; found here: {', '.join(found) or 'none'})")
     ov = _design_overrides(args)
     precisions = None
     if args.precision == "both":
@@ -181,6 +188,9 @@ def cmd_verify(args):
                 tmp_root = tmp_root or tempfile.mkdtemp(prefix="ykgen-gen-")
                 dirs[prec] = Path(tmp_root) / prec
                 emit.generate(d, dirs[prec], prec)
+            if matrix_wanted:
+                doc["ok"] = _verify_matrix(args, d, dirs[prec], prec, scen, doc) and doc["ok"]
+                continue
             rep = ver.verify_dir(d, dirs[prec], prec, scen, args.random, args.random_samples)
             entry = {"precision": prec, "ok": rep.ok, "runs": rep.runs, "values_compared": rep.values,
                      "mismatch": None if rep.ok else rep.mismatch.__dict__}
@@ -203,6 +213,27 @@ def cmd_verify(args):
     if args.json:
         _write_json(args.json, "verify", doc)
     return 0 if doc["ok"] else 1
+
+
+def _verify_matrix(args, d, directory, prec, scen, doc):
+    """The compiler and flag matrix on the inputs of the usual proof; True when all identical."""
+    import tempfile
+    from . import matrix
+    seqs = matrix.record(d, prec, _dims_of(directory, d.name), scen, args.random, args.random_samples)
+    with tempfile.TemporaryDirectory(prefix="ykgen-matrix-") as wd:
+        rows = matrix.run_matrix(d, directory, prec, seqs, args.cc, args.cflags, wd)
+    samples = sum(len(q.ys) for q in seqs)
+    print(f"{prec}: {len(rows)} builds, each on {len(seqs)} runs of {samples} samples, every state compared as bits")
+    print(matrix.markdown(rows))
+    ok = all(r["ok"] for r in rows)
+    doc["matrix"] = doc.get("matrix", []) + [dict(r, precision=prec) for r in rows]
+    print("all identical" if ok else "NOT identical on every build: see the rows above")
+    return ok
+
+
+def _dims_of(directory, name):
+    from .verify import _dims
+    return _dims((Path(directory) / f"{name}.h").read_text(), name.upper())
 
 
 def cmd_size(args):
@@ -326,6 +357,14 @@ def build_parser():
     v.add_argument("--random", type=int, default=3, help="random input sequences (default 3, at most 100)")
     v.add_argument("--random-samples", type=int, default=2000, help="samples of each random sequence (default 2000, at most 1000000)")
     v.add_argument("--json", help="also write the report as JSON to this file")
+    v.add_argument("--matrix", action="store_true",
+                   help="build with every host compiler found (gcc, zig's clang, clang) and flag set of the "
+                        "default matrix (-O0 to -O3, -Os, with and without -march=native) and compare each")
+    v.add_argument("--cc", action="append", choices=("gcc", "clang", "zig"),
+                   help="a compiler of the matrix (repeatable; default: every one found)")
+    v.add_argument("--cflags", action="append",
+                   help="a flag set of the matrix, e.g. \"-std=c99 -O3 -march=native\" (repeatable; default: the "
+                        "matrix in docs/verify.md)")
     v.set_defaults(func=cmd_verify)
     rp = sub.add_parser("report", help="the design report: HTML and Markdown with the paper's figures")
     rp.add_argument("design", nargs="?", default="strut")

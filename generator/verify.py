@@ -164,6 +164,7 @@ def _hexbits(x):
 
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
+STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s")
 
 
@@ -233,7 +234,7 @@ class Lockstep:
                 return False
         if not np.array_equal(rstat, cstat):
             j = int(np.argmax(rstat != cstat))
-            f = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase")[j]
+            f = STATUS_FIELDS[j]
             self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
@@ -280,17 +281,12 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
         ref = Regulator(coeffs, precision)
         creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
         ls = Lockstep(creg, ref, rep, f"random sequence {i}")
-        scale = 10.0 ** rng.uniform(-3, 0)
-        ys = scale * rng.standard_normal(random_samples)
-        # faults: NaN, infinities and spikes beyond the measurement limit, now and then
-        bad = rng.choice(random_samples, size=max(1, random_samples // 200), replace=False)
-        ys[bad] = rng.choice([np.nan, np.inf, -np.inf, 100.0 * float(coeffs["y_max"])
-                              if np.isfinite(coeffs["y_max"]) else 1e30], size=len(bad))
-        for k, y in enumerate(ys):
-            if k == random_samples // 2:  # exercise the adaptation modes too
+        ys, actions = random_sequence(rng, random_samples, coeffs)
+        for k, (a, y) in enumerate(zip(actions, ys)):
+            if a == 1:
                 ref.adapt = False
                 creg.set_adaptation(False)
-            if k == 3 * random_samples // 4:
+            elif a == 2:
                 ref.adapt = True
                 creg.set_adaptation(True)
                 ref.reset_adaptation()
@@ -303,6 +299,22 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
         if not rep.ok:
             break
     return rep
+
+
+def random_sequence(rng, n, coeffs):
+    """One random input sequence of ``verify``: (measurements, actions). Amplitudes from 1e-3 to
+    1, with NaN, infinities and spikes beyond the measurement limit now and then; action 1
+    (at half time) freezes the adaptation, action 2 (at three quarters) turns it on again and
+    resets it, so that every mode is exercised."""
+    scale = 10.0 ** rng.uniform(-3, 0)
+    ys = scale * rng.standard_normal(n)
+    bad = rng.choice(n, size=max(1, n // 200), replace=False)
+    ys[bad] = rng.choice([np.nan, np.inf, -np.inf, 100.0 * float(coeffs["y_max"])], size=len(bad))
+    actions = np.zeros(n, np.uint8)
+    actions[n // 2] = 1
+    if 3 * n // 4 != n // 2:
+        actions[3 * n // 4] = 2
+    return ys, actions
 
 
 def diff_dir(fresh, directory):

@@ -240,7 +240,7 @@ def test_literals_round_trip():
             assert t(float(text)).tobytes() == x.tobytes(), (v, text)
 
 
-def test_runtime_kernels_against_the_reference():
+def test_runtime_kernels_against_the_reference(tmp_path):
     """ykrt.h on its own: U-D update and dot product, compiled through cffi, bit for bit
     against generator/rls.py and generator/reference.py on random data."""
     import cffi
@@ -257,8 +257,8 @@ float dot(int n, const float *a, const float *x) { return ykrt_dot(n, a, x); }
 void ud(int n, float *U, float *D, const float *phi, float il, float dm, float *k) {
     ykrt_ud_update(n, U, D, phi, il, dm, k); }
 """, include_dirs=[str(rt)], extra_compile_args=["-std=c99", "-O2", "-ffp-contract=off"])
-    import tempfile, importlib.util
-    so = ffi.compile(tmpdir=tempfile.mkdtemp())
+    import importlib.util
+    so = ffi.compile(tmpdir=str(tmp_path))
     spec = importlib.util.spec_from_file_location("_ykrt_unit", so)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
