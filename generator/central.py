@@ -1,4 +1,4 @@
-"""The LQG central controller (paper, Sec. 3.1; ALGORITHM.md, "Central controller").
+"""The LQG central controller (paper, Sec. 3.1; docs/algorithm.md, "Central controller").
 
 Band-limited reference model Sigma_b (eq. 3), augmented model Sigma (eq. 4), state feedback
 F = -K_lqr and the one-step *predictor* Kalman gain L_p. The observer is

@@ -268,6 +268,8 @@ def cmd_size(args):
     if len(rows) > len(targets):
         compare = rows.pop()
         compare["target"] = f"{targets[0]}, dense"
+    if not args.target:
+        print("target cortex-m4f (the default; choose with --target, see --list-targets)")
     print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {args.clock_hz / 1e6:g} MHz, "
           f"{rows[0]['samples']} samples of scenario {args.scenario}; cycles are estimates from each core's "
           "documented instruction timings")
@@ -301,7 +303,8 @@ def cmd_report(args):
         _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
     check_dir(Path(args.output), "report", "the report")  # before any work
     d = load_design(args.design, _overrides(args))
-    doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet)
+    # a progress bar is for a person watching: none in a log or a pipe
+    doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet and sys.stderr.isatty())
     print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")
     return 0
 
@@ -326,79 +329,106 @@ PREFIX_HELP = ("the C prefix of every generated name and file (default: the desi
                "letters, digits and _, docs/design-file.md)")
 
 
+DESIGN_HELP = "a design file (.toml) or a built-in example's name (default: strut; see ykgen examples)"
+PRECISION_HELP = "the working type (default: the design file's precision, else float32)"
+SCENARIO_HELP = ("scenario name (repeatable; default: case1, case2 and the design's own; \"faults\": every "
+                 "fault scenario)")
+
+
+def _design_args(s, precision=("float32", "float64"), prefix=False):
+    s.add_argument("design", nargs="?", default="strut", help=DESIGN_HELP)
+    s.add_argument("--precision", choices=precision, help=PRECISION_HELP)
+    if prefix:
+        s.add_argument("--prefix", help=PREFIX_HELP)
+
+
+def _json_arg(s, what):
+    s.add_argument("--json", metavar="FILE", help=f"also write {what} as JSON to FILE (a new file, or an earlier "
+                                                  "JSON report of the same command)")
+
+
+def _command(sub, name, func, text):
+    s = sub.add_parser(name, help=text, description=text[0].upper() + text[1:] + ".")
+    s.set_defaults(func=func)
+    return s
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="ykgen", description=__doc__.splitlines()[0] if __doc__ else None)
-    sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("examples", help="list the built-in examples, or print one's design file")
-    e.add_argument("name", nargs="?")
-    e.set_defaults(func=cmd_examples)
-    for name, func, helptext in (("design", cmd_design, "print the design: gains, poles, theta*"),
-                                 ("simulate", cmd_simulate, "simulate scenarios and print the metrics")):
-        s = sub.add_parser(name, help=helptext)
-        s.add_argument("design", nargs="?", default="strut",
-                       help="a design file (.toml) or an example's name (default: strut)")
-        s.add_argument("--precision", choices=("float32", "float64"))
-        s.set_defaults(func=func)
-        if name == "simulate":
-            s.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the paper's and the design's; \"faults\": every fault scenario)")
-            s.add_argument("--json", help="also write the metrics as JSON to this file")
-    g = sub.add_parser("generate", help="emit the C99 regulator")
-    g.add_argument("design", nargs="?", default="strut")
-    g.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an unchanged earlier output of ykgen generate (replaced whole)")
-    g.add_argument("--prefix", help=PREFIX_HELP)
-    g.add_argument("--precision", choices=("float32", "float64"))
-    g.set_defaults(func=cmd_generate)
-    v = sub.add_parser("verify", help="compile the emitted C and compare it with the reference, bit for bit")
-    v.add_argument("design", nargs="?", default="strut")
-    v.add_argument("--against", help="check this generated directory instead of a fresh one")
-    v.add_argument("--prefix", help=PREFIX_HELP)
-    v.add_argument("--precision", choices=("float32", "float64", "both"))
-    v.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the paper's and the design's; \"faults\": every fault scenario)")
-    v.add_argument("--random", type=int, default=3, help="random input sequences (default 3, at most 100)")
-    v.add_argument("--random-samples", type=int, default=2000, help="samples of each random sequence (default 2000, at most 1000000)")
-    v.add_argument("--json", help="also write the report as JSON to this file")
+    from . import __version__
+    from .targets import PROFILES
+    p = argparse.ArgumentParser(prog="ykgen", description="Adaptive Youla-Kucera vibration regulators: design "
+                                "in Python, fixed-size C99 out, proven bit for bit against the reference.")
+    p.add_argument("--version", action="version", version=f"ykgen {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    e = _command(sub, "examples", cmd_examples, "list the built-in examples, or print one's design file")
+    e.add_argument("name", nargs="?", help="an example's name: print its design file")
+    s = _command(sub, "design", cmd_design, "print the design: poles, theta*, sensitivity peaks, robustness")
+    _design_args(s)
+    s = _command(sub, "simulate", cmd_simulate, "simulate scenarios in closed loop and print the metrics")
+    _design_args(s)
+    s.add_argument("--scenario", action="append", help=SCENARIO_HELP)
+    _json_arg(s, "the metrics")
+    g = _command(sub, "generate", cmd_generate, "emit the C99 regulator (NAME.h, NAME.c, ykrt.h, NAME.json, ...)")
+    _design_args(g, prefix=True)
+    g.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output directory: new, empty, or an unchanged earlier output of ykgen generate "
+                        "(replaced whole; docs/generate.md)")
+    v = _command(sub, "verify", cmd_verify, "compile the emitted C and compare it with the reference, bit for bit")
+    _design_args(v, ("float32", "float64", "both"), prefix=True)
+    v.add_argument("--against", metavar="DIR", help="check this generated directory (its hash, its files, its "
+                                                    "code) instead of a fresh one")
+    v.add_argument("--scenario", action="append", help=SCENARIO_HELP)
+    v.add_argument("--random", type=int, default=3, metavar="N",
+                   help="random input sequences (default: 3; at most 100)")
+    v.add_argument("--random-samples", type=int, default=2000, metavar="M",
+                   help="samples of each random sequence (default: 2000; at most 1000000)")
     v.add_argument("--matrix", action="store_true",
-                   help="build with every host compiler found (gcc, zig's clang, clang) and flag set of the "
+                   help="build with every host compiler found (gcc, zig's clang, clang) and every flag set of the "
                         "default matrix (-O0 to -O3, -Os, with and without -march=native) and compare each")
     v.add_argument("--cc", action="append", choices=("gcc", "clang", "zig"),
                    help="a compiler of the matrix (repeatable; default: every one found)")
-    v.add_argument("--cflags", action="append",
+    v.add_argument("--cflags", action="append", metavar="FLAGS",
                    help="a flag set of the matrix, e.g. \"-std=c99 -O3 -march=native\" (repeatable; default: the "
-                        "matrix in docs/verify.md)")
-    v.set_defaults(func=cmd_verify)
-    rp = sub.add_parser("report", help="the design report: HTML and Markdown with the paper's figures")
-    rp.add_argument("design", nargs="?", default="strut")
-    rp.add_argument("-o", "--output", required=True, help="output directory: new, empty, or an unchanged earlier report (replaced whole)")
-    rp.add_argument("--segment-seconds", type=float, help="cut every scenario segment to this length (a quick look)")
-    rp.add_argument("--precision", choices=("float32", "float64"))
-    rp.add_argument("--quiet", action="store_true", help="no progress bar")
-    rp.set_defaults(func=cmd_report)
-    z = sub.add_parser("size", help="cross-compile, emulate and size the regulator on target cores")
-    z.add_argument("design", nargs="?", default="strut")
-    z.add_argument("--target", action="append", help="target profile (repeatable; see --list-targets)")
-    z.add_argument("--list-targets", action="store_true")
-    z.add_argument("--clock-hz", type=float, default=168e6)
-    z.add_argument("--scenario", default="case1")
+                        "matrix of docs/verify.md)")
+    _json_arg(v, "the report")
+    rp = _command(sub, "report", cmd_report, "write the design report: HTML and Markdown with the paper's figures")
+    _design_args(rp)
+    rp.add_argument("-o", "--output", required=True, metavar="DIR",
+                    help="output directory: new, empty, or an unchanged earlier report (replaced whole)")
+    rp.add_argument("--segment-seconds", type=float, metavar="S",
+                    help="cut every scenario segment to S seconds, a quick look (default: the whole segments)")
+    rp.add_argument("--quiet", action="store_true", help="no progress bar (there is none unless stderr is a terminal)")
+    z = _command(sub, "size", cmd_size, "cross-compile, emulate and size the regulator on target cores")
+    _design_args(z, prefix=True)
+    z.add_argument("--target", action="append", metavar="TARGET",
+                   help=f"a target profile (repeatable; default: cortex-m4f; one of {', '.join(PROFILES)})")
+    z.add_argument("--list-targets", action="store_true", help="list the target profiles and exit")
+    z.add_argument("--clock-hz", type=float, default=168e6, metavar="HZ",
+                   help="the core clock in Hz for the cycle budget (default: 168e6)")
+    z.add_argument("--scenario", default="case1", help="the scenario to emulate (default: case1)")
+    z.add_argument("--seconds", type=float, default=0.5, metavar="S",
+                   help="seconds of the scenario to emulate (default: 0.5)")
     z.add_argument("--no-compare", action="store_true",
                    help="skip the dense realization's row (by default sized on the first target beside the modal one)")
-    z.add_argument("--seconds", type=float, default=0.5, help="seconds of the scenario to emulate (default 0.5)")
-    z.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
-    z.add_argument("--fraction", type=float, default=0.5, help="period fraction for the largest order that fits")
-    z.add_argument("--prefix", help=PREFIX_HELP)
-    z.add_argument("--budget-cycles", type=float)
-    z.add_argument("--budget-flash", type=float)
-    z.add_argument("--budget-ram", type=float)
-    z.add_argument("--json")
-    z.set_defaults(func=cmd_size)
-    q = sub.add_parser("pil", help="run the firmware example in an emulator as the regulator of a scenario")
-    q.add_argument("design", nargs="?", default="strut")
-    q.add_argument("--target", required=True, help="cortex-m4f, rv32imf or rv32imac")
-    q.add_argument("--scenario", default="case1")
-    q.add_argument("--seconds", type=float, help="seconds of the scenario to run (default: all of it)")
-    q.add_argument("--toolchain", choices=("zig", "gnu"), default="zig")
-    q.add_argument("--prefix", help=PREFIX_HELP)
-    q.add_argument("--json")
-    q.set_defaults(func=cmd_pil)
+    z.add_argument("--toolchain", choices=("zig", "gnu"), default="zig",
+                   help="zig (pip install ziglang; the default) or the OS's GNU cross toolchains")
+    z.add_argument("--fraction", type=float, default=0.5, metavar="F",
+                   help="the fraction of the sampling period the regulator may take, for the largest model order "
+                        "that fits (default: 0.5; in (0, 1])")
+    z.add_argument("--budget-cycles", type=float, metavar="N",
+                   help="fail (exit 1) when the worst sample takes more cycles than N")
+    z.add_argument("--budget-flash", type=float, metavar="BYTES", help="fail when the flash exceeds BYTES")
+    z.add_argument("--budget-ram", type=float, metavar="BYTES", help="fail when the RAM exceeds BYTES")
+    _json_arg(z, "the sizing report")
+    q = _command(sub, "pil", cmd_pil, "run the firmware example in an emulator as the regulator of a scenario")
+    _design_args(q, prefix=True)
+    q.add_argument("--target", required=True, metavar="TARGET",
+                   help="the emulated board: cortex-m4f, rv32imf or rv32imac")
+    q.add_argument("--scenario", default="case1", help="the scenario to run (default: case1)")
+    q.add_argument("--seconds", type=float, metavar="S", help="seconds of the scenario to run (default: all of it)")
+    q.add_argument("--toolchain", choices=("zig", "gnu"), default="zig",
+                   help="zig (pip install ziglang; the default) or the OS's GNU cross toolchains")
+    _json_arg(q, "the run's figures and telemetry")
     return p
 
 

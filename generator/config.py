@@ -3,7 +3,7 @@ validation. Every error names the file, the key and the problem."""
 import math
 from pathlib import Path
 
-from .errors import YkgenError
+from .errors import YkgenError, did_you_mean
 
 try:
     import tomllib
@@ -141,6 +141,15 @@ def _prefix(v, key):
     return v
 
 
+def _unit(v, key):
+    """A unit as the header prints it ("V", "N", "m/s^2"): short, plain, inert in C and Markdown."""
+    if not (isinstance(v, str) and 0 < len(v) <= 16 and all(ch.isascii() and (ch.isalnum() or ch in "/^.%-")
+                                                            for ch in v)):
+        raise YkgenError(f"must be a unit of 1 to 16 letters, digits or / ^ . % -, e.g. \"V\" or \"m/s^2\", "
+                         f"got {_short(v)}", key=key)
+    return v
+
+
 def _numlist(min_len=0, positive=False, distinct=False, max_len=64):
     def check(v, key):
         if not isinstance(v, list) or len(v) < min_len:
@@ -181,6 +190,8 @@ SCHEMA = {
         "primary": (_model_source, None),
         "computational_delay": (_bool, False),
         "sample_rate_hz": (_num(1.0, MAX_RATE_HZ), None),
+        "input_unit": (_unit, None),
+        "output_unit": (_unit, None),
     },
     "central": {
         "reference_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
@@ -260,7 +271,8 @@ def validate(raw, file=None):
         for k, v in src.items():
             full = k if sect == "" else f"{sect}.{k}"
             if k not in keys:
-                raise YkgenError(f"unknown key; known keys here: {', '.join(sorted(keys))}", file, full)
+                raise YkgenError(f"unknown key{did_you_mean(k, keys)}; known keys here: {', '.join(sorted(keys))}",
+                                 file, full)
             try:
                 dst[k] = keys[k][0](v, full)
             except YkgenError as e:
@@ -269,7 +281,8 @@ def validate(raw, file=None):
             dst.setdefault(k, default)
     for k, v in raw.items():
         if isinstance(v, dict) and k not in SCHEMA and k != "scenarios":
-            raise YkgenError(f"unknown section; known: {', '.join(s for s in SCHEMA if s)}, scenarios", file, k)
+            known = [s for s in SCHEMA if s] + ["scenarios"]
+            raise YkgenError(f"unknown section{did_you_mean(k, known)}; known: {', '.join(known)}", file, k)
     scen = raw.get("scenarios", {})
     if not isinstance(scen, dict):
         raise YkgenError("must be a table of scenarios", file, "scenarios")
@@ -281,7 +294,8 @@ def validate(raw, file=None):
                 raise YkgenError("must be a table", file, key)
             for k in s:
                 if k not in SCENARIO_KEYS:
-                    raise YkgenError(f"unknown key; known: {', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
+                    raise YkgenError(f"unknown key{did_you_mean(k, SCENARIO_KEYS)}; known: "
+                                     f"{', '.join(sorted(SCENARIO_KEYS))}", file, f"{key}.{k}")
             segs = s.get("segments")
             if isinstance(segs, list) and len(segs) > MAX_SEGMENTS:
                 raise YkgenError(f"must hold at most {MAX_SEGMENTS} segments, got {len(segs)}", file, f"{key}.segments")
@@ -330,7 +344,8 @@ def _faults(v, file, key):
             raise YkgenError("must be a table {kind, start_s, duration_s}", file, k)
         for name in f:
             if name not in FAULT_KEYS:
-                raise YkgenError(f"unknown key; known: {', '.join(FAULT_KEYS)}", file, f"{k}.{name}")
+                raise YkgenError(f"unknown key{did_you_mean(name, FAULT_KEYS)}; known: {', '.join(FAULT_KEYS)}",
+                                 file, f"{k}.{name}")
         for name, required in FAULT_KEYS.items():
             if required and name not in f:
                 raise YkgenError("missing", file, f"{k}.{name}")

@@ -12,7 +12,7 @@ from . import central as centralmod
 from . import models
 from . import plant as plantmod
 from . import youla
-from .errors import YkgenError
+from .errors import YkgenError, did_you_mean
 from .realization import modal_form
 
 EXAMPLES = {
@@ -53,13 +53,13 @@ class Design:
 
     @property
     def A_cl(self):
-        """T12's state matrix A + B F_x (ALGORITHM.md: T12 is of order n)."""
+        """T12's state matrix A + B F_x (docs/algorithm.md: T12 is of order n)."""
         return self.G.A + np.outer(self.G.B, self.central.Fx)
 
 
 def example_text(name):
     if name not in EXAMPLES:
-        raise YkgenError(f"unknown example '{name}'; known: {', '.join(EXAMPLES)}")
+        raise YkgenError(f"unknown example '{name}'{did_you_mean(name, EXAMPLES)}; known: {', '.join(EXAMPLES)}")
     return resources.files("ykgen.examples").joinpath(f"{name}.toml").read_text()
 
 

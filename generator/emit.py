@@ -85,10 +85,23 @@ def serialize(design, precision=None):
         "design": {"tones_hz": list(design.tones_hz), "theta_star": design.theta_star.tolist(),
                    "forgetting": design.forgetting, "p0": design.p0, "d_max": design.d_max,
                    "saturation": design.saturation, "basis": design.basis.kind,
-                   "n_q": design.basis.n_q},
+                   "n_q": design.basis.n_q, "units": units(design)},
     }
     canon = json.dumps(doc, sort_keys=True, separators=(",", ":"))
     return doc, hashlib.sha256(canon.encode()).hexdigest()
+
+
+#: The built-in plants' units: the strut's piezo command and force-sensor voltage (1 V/N), the
+#: GIPSA bench's actuator command and residual-force measurement, both in volts.
+BUILTIN_UNITS = {"strut": ("V", "V"), "gipsa": ("V", "V")}
+
+
+def units(design):
+    """{"u": unit of the command, "y": unit of the measurement}: the design file's, else the
+    built-in plant's, else the model's own units."""
+    p = design.config.get("plant", {})
+    u0, y0 = BUILTIN_UNITS.get(design.plant.name, ("model-input-units", "model-output-units"))
+    return {"u": p.get("input_unit") or u0, "y": p.get("output_unit") or y0}
 
 
 def check_precision(design, coeffs, prec):
@@ -194,6 +207,10 @@ def render(design, precision=None):
     ctx = dict(name=name, NAME=NAME, version=__version__, hash=h, plant=design.plant.name,
                fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision=precision,
                ylim_literal=literal(c["y_max"], precision), tlim_literal=literal(c["theta_max"], precision),
+               ulim_literal=literal(c["u_max"], precision), units=doc["design"]["units"],
+               period_literal=repr(float(design.plant.dt)),
+               y_fs_literal=literal(design.config["simulation"]["adc_full_scale"], precision),
+               u_fs_literal=literal(design.config["simulation"]["dac_full_scale"], precision),
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,

@@ -25,3 +25,10 @@ class YkgenError(Exception):
     def located(self, file=None, key=None):
         """The same error with a file and key filled in where they were still unknown."""
         return YkgenError(self.problem, self.file or file, self.key or key)
+
+
+def did_you_mean(word, options):
+    """' (did you mean 'x'?)' for a near miss among ``options``, else ''."""
+    import difflib
+    close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""

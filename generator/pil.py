@@ -103,7 +103,8 @@ def board(target):
     from .targets import PROFILES
     if target in PROFILES:
         raise YkgenError(f"no firmware example for target '{target}'; ykgen pil runs {', '.join(BOARDS)}")
-    raise YkgenError(f"unknown target '{target}'; ykgen pil runs {', '.join(BOARDS)}")
+    from .errors import did_you_mean
+    raise YkgenError(f"unknown target '{target}'{did_you_mean(target, BOARDS)}; ykgen pil runs {', '.join(BOARDS)}")
 
 
 def example_dir(b, examples=None):

@@ -1,5 +1,5 @@
 """Plant models: the secondary path G (command u -> residual e) and the primary path
-(disturbance source -> residual e), both discrete and strictly proper (ALGORITHM.md, eq. 1).
+(disturbance source -> residual e), both discrete and strictly proper (docs/algorithm.md, eq. 1).
 
 A ``Plant`` holds plain numpy arrays. Builders: :func:`strut` (the physically derived built-in
 reference strut), :func:`gipsa` (the identified GIPSA-lab bench), :func:`from_tf` and

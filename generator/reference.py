@@ -7,7 +7,7 @@ numpy.dot, @, BLAS or sum on this path, since they reorder additions. Element-wi
 operations are used where each element is rounded on its own (the same operation per element
 in C).
 
-One sample (ALGORITHM.md), with the command prepared at the end of the previous update:
+One sample (docs/algorithm.md), with the command prepared at the end of the previous update:
     output():  u(k), available before y(k)
     update(y): 1. eps = y - C~ x^
                2. v = Ce x_v, c = Ce x_c, phi = -beta(v), e0 = y - c,

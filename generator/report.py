@@ -11,6 +11,7 @@ import copy
 import html
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -153,7 +154,11 @@ def hinf_baseline(d):
     while True:
         try:
             Gr = Gc if tol is None else control.minreal(Gc, tol=tol, verbose=False)
-            K, _, gamma, _ = control.hinfsyn(control.augw(Gr, Wec, Wuc), 1, 1)
+            with warnings.catch_warnings():
+                # python-control 0.10's augw calls its own deprecated connect(): not the user's to fix
+                warnings.filterwarnings("ignore", "connect\\(\\) is deprecated", FutureWarning)
+                P = control.augw(Gr, Wec, Wuc)
+            K, _, gamma, _ = control.hinfsyn(P, 1, 1)
             break
         except (SlycotArithmeticError, ValueError, np.linalg.LinAlgError):
             tol = next(tols, None)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal
 
-from .errors import YkgenError
+from .errors import YkgenError, did_you_mean
 from .plant import perturbed
 from .reference import Regulator
 
@@ -167,7 +167,8 @@ def scenario(design, name):
         twins = len(segs) > 1
         damping = s["plant_damping_scale"]
     else:
-        raise YkgenError(f"unknown scenario '{name}'; known: {', '.join(scenario_names(design, True))}")
+        known = scenario_names(design, True) + ["faults"]
+        raise YkgenError(f"unknown scenario '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
     nyq = 0.5 * design.plant.fs
     where = dict(file=design.source or None, key=f"scenarios.{name}") if name in user else {}
     for seg in segs:

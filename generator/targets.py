@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
-from .errors import YkgenError
+from .errors import YkgenError, did_you_mean
 
 COMMON = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -87,7 +87,7 @@ void ykh_update(void) {{ {name}_update(&ykh_state, ykh_in); }}
 
 def profile(name):
     if name not in PROFILES:
-        raise YkgenError(f"unknown target '{name}'; known: {', '.join(PROFILES)}")
+        raise YkgenError(f"unknown target '{name}'{did_you_mean(name, PROFILES)}; known: {', '.join(PROFILES)}")
     return PROFILES[name]
 
 

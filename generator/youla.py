@@ -1,4 +1,4 @@
-"""Youla parameterization (paper, Sec. 3.2; ALGORITHM.md).
+"""Youla parameterization (paper, Sec. 3.2; docs/algorithm.md).
 
 Q(z) = sum_q theta_q beta_q(z) F(z). F(z) is a strictly proper low-pass; the basis beta is the
 paper's delay line, a spaced delay line, or an orthonormal Laguerre basis. T11, T12, T21, T22

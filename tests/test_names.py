@@ -95,3 +95,36 @@ def test_an_empty_prefix_is_refused_not_ignored(tmp_path):
     p = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", "strut", "-o", str(tmp_path / "g"),
                         "--prefix", ""], capture_output=True, text=True)
     assert p.returncode == 2 and "non-empty" in p.stderr and not (tmp_path / "g").exists()
+
+
+def test_the_header_states_units_scales_limits_rate_and_flags(tmp_path):
+    """The macros a firmware engineer scales by, from the design file's own keys, usable in C."""
+    d = D.load_design("strut", {"name": "hm", "plant.output_unit": "N", "plant.input_unit": "um",
+                                "actuator.saturation": 7.5, "simulation.adc_full_scale": 5.0,
+                                "simulation.dac_full_scale": 2.5})
+    out = tmp_path / "g"
+    emit.generate(d, out)
+    (tmp_path / "m.c").write_text("""#include <stdio.h>
+#include <string.h>
+#include "hm.h"
+int main(void) {
+    static hm_t s; int k; float worst = 0.0f;
+    hm_init(&s);
+    for (k = 0; k < 4000; ++k) {
+        float u = hm_output(&s);
+        if (u > worst) { worst = u; } if (-u > worst) { worst = -u; }
+        hm_update(&s, (k % 50 < 25) ? 4.0f : -4.0f);
+    }
+    printf("%s %s %g %g %g %g %g %s %d\\n", HM_Y_UNIT, HM_U_UNIT, (double)HM_Y_FULL_SCALE, (double)HM_U_FULL_SCALE,
+           (double)HM_COMMAND_LIMIT, HM_SAMPLE_RATE_HZ * HM_SAMPLE_PERIOD_S, (double)HM_MEASUREMENT_LIMIT,
+           HM_REQUIRED_CFLAGS, worst <= HM_COMMAND_LIMIT);
+    return 0;
+}
+""")
+    exe = tmp_path / "m"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-I", str(out), str(tmp_path / "m.c"), str(out / "hm.c"),
+                    "-o", str(exe)], check=True)
+    words = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert words[:5] == ["N", "um", "5", "2.5", "7.5"]
+    assert float(words[5]) == 1.0 and words[6] == "5"  # the limit defaults to the ADC's full scale
+    assert " ".join(words[7:-1]) == "-std=c99 -ffp-contract=off" and words[-1] == "1"
