@@ -20,7 +20,7 @@ import numpy as np
 from . import __version__
 from .design import coefficients, linear_matrix
 from .errors import YkgenError
-from .outputs import check_dir, staged_dir
+from .outputs import staged_dir
 from .reference import DTYPES
 
 RUNTIME_FILES = ("ykrt.h",)
@@ -293,10 +293,8 @@ def flop_count(c):
 def generate(design, outdir, precision=None):
     """Render, then write through :func:`ykgen.outputs.staged_dir`: ``outdir`` must be new,
     empty or an unchanged earlier output of ``ykgen generate``; it is replaced in one step."""
-    out = Path(outdir)
-    check_dir(out, "generate", "the generated code")  # before the work of rendering
     files = render(design, precision)
-    with staged_dir(out, "generate", "the generated code", {"design": design.name}) as tmp:
+    with staged_dir(Path(outdir), "generate", "the generated code", {"design": design.name}) as tmp:
         for fname, text in files.items():
             (tmp / fname).write_text(text)
     return sorted(files)
