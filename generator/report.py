@@ -12,7 +12,6 @@ import html
 import json
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 

@@ -286,7 +286,7 @@ def test_scenario_fault_and_model_numbers_at_their_extremes(tmp_path):
     from ykgen.errors import YkgenError
     cases = []
     for k in SCENARIO_NUMBERS:
-        cases += [(f"[scenarios.x]\nsegments = [[50.0]]\n{k} = {_toml(v)}", f"scenarios.x") for v in EXTREMES]
+        cases += [(f"[scenarios.x]\nsegments = [[50.0]]\n{k} = {_toml(v)}", "scenarios.x") for v in EXTREMES]
     for k in FAULT_NUMBERS:
         f = {"kind": '"spike"', "start_s": "1.0", "duration_s": "1.0"}
         cases += [("[scenarios.x]\nsegments = [[50.0]]\nduration_s = 4.0\nfaults = [{"
