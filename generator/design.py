@@ -224,8 +224,8 @@ def _check_rates(cfg, pl, file):
         t = cfg[sect][k]
         if t is None or (k == "resume_holdoff_s" and t == 0):
             continue
-        if t < (1.0 if k in ("forgetting_window_s", "resume_holdoff_s") else 2.0) * pl.dt:
-            n = 1 if k in ("forgetting_window_s", "resume_holdoff_s") else 2
+        n = 1 if k in ("forgetting_window_s", "resume_holdoff_s") else 2
+        if t < n * pl.dt:
             raise YkgenError(f"must be at least {n} sample period{'s' if n > 1 else ''} ({n * pl.dt * 1e3:g} ms), "
                              f"got {t:g} s", file, key)
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import YkgenError
 from .reference import DTYPES, Regulator
-from .verify import (LAYOUT, Mismatch, _dims, _hexbits, delay_length, random_sequence, state_sizes,
+from .verify import (LAYOUT, Mismatch, _dims, _hexbits, delay_length, random_sequence, ref_row, state_sizes,
                      STATUS_FIELDS)
 
 BASE_FLAGS = "-std=c99 -ffp-contract=off"
@@ -87,17 +87,6 @@ class Sequence:
     status: np.ndarray
 
 
-def _ref_row(ref, sizes, t):
-    rs = ref.state()
-    parts = []
-    for k in LAYOUT:
-        a = rs[k]
-        if len(a) < sizes[k]:  # C pads empty arrays to one element
-            a = np.concatenate([a, np.zeros(sizes[k] - len(a), t)])
-        parts.append(a)
-    return np.concatenate(parts), rs["status"]
-
-
 def record(design, precision, dm, scenarios, random_runs, random_samples, seed=0):
     """The reference's states on the inputs of ``verify``."""
     from . import simulate as sim
@@ -109,13 +98,13 @@ def record(design, precision, dm, scenarios, random_runs, random_samples, seed=0
         sc = sim.scenario(design, name)
         ref = Regulator(coeffs, precision)
         rows, stats, ys = [], [], []
-        r0, s0 = _ref_row(ref, sizes, t)
+        r0, s0 = ref_row(ref, sizes, t)
         rows.append(r0)
         stats.append(s0)
 
         def on_sample(k, y, r):
             ys.append(y)
-            v, s = _ref_row(r, sizes, t)
+            v, s = ref_row(r, sizes, t)
             rows.append(v)
             stats.append(s)
         run = sim.fault_run if sc.faults else sim.run
@@ -126,7 +115,7 @@ def record(design, precision, dm, scenarios, random_runs, random_samples, seed=0
     for i in range(random_runs):
         ys, actions = random_sequence(rng, random_samples, coeffs)
         ref = Regulator(coeffs, precision)
-        r0, s0 = _ref_row(ref, sizes, t)
+        r0, s0 = ref_row(ref, sizes, t)
         rows, stats = [r0], [s0]
         for a, y in zip(actions, ys):
             if a == 1:
@@ -135,7 +124,7 @@ def record(design, precision, dm, scenarios, random_runs, random_samples, seed=0
                 ref.adapt = True
                 ref.reset_adaptation()
             ref.update(t(y))
-            v, s = _ref_row(ref, sizes, t)
+            v, s = ref_row(ref, sizes, t)
             rows.append(v)
             stats.append(s)
         seqs.append(Sequence(f"random sequence {i}", actions, np.asarray(ys, t), np.array(rows), np.array(stats)))
@@ -177,10 +166,10 @@ def replay(exe, seq, dm, precision, delay_len, workdir):
     ints = rows[:, nbytes:nbytes + 36].copy().view(np.uint32)  # head_r, head_v, status, adapt, 5 counters
     heads = ints[:, :2].astype(np.int64)
     stat = ints[:, [2, 4, 5, 6, 7, 8]]
+    sizes = state_sizes(dm)
+    offs = np.cumsum([0] + [sizes[f] for f in LAYOUT])
     if delay_len:
         # the C's circular buffers in the reference's shift order
-        sizes = state_sizes(dm)
-        offs = np.cumsum([0] + [sizes[k] for k in LAYOUT])
         for j, f in enumerate(("bank_r", "bank_v")):
             o = offs[LAYOUT.index(f)]
             idx = o + (heads[:, j:j + 1] + np.arange(delay_len)) % delay_len
@@ -191,8 +180,6 @@ def replay(exe, seq, dm, precision, delay_len, workdir):
     if not bad.any():
         return None
     k = int(np.argmax(bad))
-    sizes = state_sizes(dm)
-    offs = np.cumsum([0] + [sizes[f] for f in LAYOUT])
     if not same[k].all():
         i = int(np.argmin(same[k]))
         j = int(np.searchsorted(offs, i, side="right") - 1)

@@ -175,6 +175,18 @@ def state_sizes(dm):
             "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1}
 
 
+def ref_row(ref, sizes, t):
+    """The reference's real-typed state in NAME_t's layout (LAYOUT), and its status fields."""
+    rs = ref.state()
+    parts = []
+    for k in LAYOUT:
+        a = rs[k]
+        if len(a) < sizes[k]:  # C pads empty arrays to one element
+            a = np.concatenate([a, np.zeros(sizes[k] - len(a), t)])
+        parts.append(a)
+    return np.concatenate(parts), rs["status"]
+
+
 class Lockstep:
     """Compares the C regulator with the reference after init and after every update: all
     real-typed state as one vector of bits, and the status word."""
@@ -199,15 +211,7 @@ class Lockstep:
         self.check(-1)
 
     def _ref_vector(self):
-        rs = self.ref.state()
-        parts = []
-        for k in LAYOUT:
-            a = rs[k]
-            n = self.sizes[k]
-            if len(a) < n:  # C pads empty arrays to one element
-                a = np.concatenate([a, np.zeros(n - len(a), self.t)])
-            parts.append(a)
-        return np.concatenate(parts), rs["status"]
+        return ref_row(self.ref, self.sizes, self.t)
 
     def _c_vector(self):
         vec, heads, status = self.c.raw_state(self.nbytes)

@@ -1,5 +1,6 @@
 """The emitted C keeps its bits under every compiler and flag set of the default matrix, and
 the matrix sees it when they do not (a build that fuses multiply-adds, an old runtime)."""
+import os
 import shutil
 import subprocess
 
@@ -36,8 +37,11 @@ def test_every_build_of_the_default_matrix_is_bit_exact(setup):
     assert all(r["ok"] for r in rows), matrix.markdown(rows)
 
 
-@pytest.mark.skipif(not _host_has_fma(), reason="the host has no fused multiply-add to fuse with")
+@pytest.mark.skipif(not _host_has_fma() and not os.environ.get("YKGEN_REQUIRE_FMA"),
+                    reason="the host has no fused multiply-add to fuse with")
 def test_the_matrix_sees_fused_multiply_adds(setup, tmp_path):
+    # CI's x86-64 machines have FMA3: .ci/run sets YKGEN_REQUIRE_FMA so that this runs there
+    assert _host_has_fma(), "YKGEN_REQUIRE_FMA is set but gcc -march=native has no __FMA__"
     d, out, seqs, wd = setup
     rows = matrix.run_matrix(d, out, d.precision, seqs, ["zig"], ["-std=c99 -O2 -march=native -ffp-contract=fast"],
                              wd / "fast")
