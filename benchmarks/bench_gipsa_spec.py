@@ -67,6 +67,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, help="simulation.seed (the noise realization)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-robustness", action="store_true", help="skip the perturbed-plant runs")
+    ap.add_argument("--processes", type=int, default=2, help="worker processes (default: 2)")
     a = ap.parse_args(argv)
     ov = {}
     for kv in a.set:
@@ -81,8 +82,11 @@ def main(argv=None):
     if not a.no_robustness:
         rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0) for st in ROBUST for fs in FREQUENCY_SCALES]
         rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds) for st in ROBUST for ds in DAMPING_SCALES]
-    with ProcessPoolExecutor(2) as pool:
-        results = list(pool.map(_run, jobs + rob))
+    if a.processes > 1:
+        with ProcessPoolExecutor(a.processes) as pool:
+            results = list(pool.map(_run, jobs + rob))
+    else:
+        results = [_run(j) for j in jobs + rob]
     nominal, perturbed = results[:len(jobs)], results[len(jobs):]
     extra = "".join(f", {k} = {v}" for k, v in ov.items())
     print(f"design {a.design}{extra}, {a.precision}, {a.segment_seconds:g} s a segment, PSD from "
@@ -91,16 +95,24 @@ def main(argv=None):
     print("| tones (Hz) | min tone suppression | max amplification | response | meets |")
     print("|---|---|---|---|---|")
     met = total = 0
+    doc = {"segments": [], "by_tone_count": {}}
     for segments, _, _, segs, _, _ in nominal:
         for i, (tones, m) in enumerate(zip(segments, segs)):
             bad = spec.verdict(m)
             met += not bad
             total += 1
+            doc["segments"].append({"tones_hz": tones, "after_step": bool(i), "meets": not bad, **m})
+            c = doc["by_tone_count"].setdefault(str(len(tones)), {"max_amplification_db": -1e9})
+            c["max_amplification_db"] = max(c["max_amplification_db"], m["max_amplification_db"])
             step = " (after a step)" if i else ""
             print(f"| {', '.join(f'{t:g}' for t in tones)}{step} | {m['min_tone_suppression_db']:.1f} dB | "
                   f"{m['max_amplification_db']:.1f} dB at {m['max_amplification_hz']:.0f} Hz | "
                   f"{m['response_time_s']:.3f} s | {'yes' if not bad else 'no: ' + '; '.join(bad)} |")
     print(f"{met} of {total} segments meet every limit")
+    doc.update(met=met, total=total,
+               min_tone_suppression_db=min(x["min_tone_suppression_db"] for x in doc["segments"]),
+               max_response_s=max(x["response_time_s"] for x in doc["segments"]),
+               min_response_s=min(x["response_time_s"] for x in doc["segments"]))
     if perturbed:
         print(f"\nperturbed true plant, {ROBUST_SEGMENT_S:g} s a segment: stable or not per tone sequence, and in brackets the largest |pole| of the loop with theta frozen over the last 2 s")
         seqs = [" -> ".join("/".join(f"{t:g}" for t in seg) for seg in st) for st in ROBUST]
@@ -115,7 +127,9 @@ def main(argv=None):
         dlo, dhi = _tolerance([r for r in perturbed if r[1] == 1.0], DAMPING_SCALES, 2)
         print(f"stable for every sequence with the modal frequencies scaled by x{flo:g} to x{fhi:g} "
               f"and the modal dampings by x{dlo:g} to x{dhi:g} (of the scales tried)")
+        doc["tolerance"] = {"frequency": [flo, fhi], "damping": [dlo, dhi]}
     print(f"({time.perf_counter() - t0:.0f} s)")
+    return doc
 
 
 if __name__ == "__main__":

@@ -169,6 +169,15 @@ def hinf_baseline(d):
 
 
 # -- figures ------------------------------------------------------------------------------
+# Each _fig_* builds its figure and returns it (tests inspect the matplotlib objects); with a
+# path it also writes the PNG and closes the figure (a closed Figure keeps its axes and lines).
+# Marker lines carry a gid: "tone" (a tone of the segment, in the PSD) and "segment_change".
+
+#: theta's legend: every theta_i up to this many; above it the largest THETA_LABELLED by peak
+#: |theta| are labelled and the others drawn thin and grey under one "other" entry.
+THETA_LEGEND_MAX = 10
+THETA_LABELLED = 6
+
 
 def _plt():
     import matplotlib
@@ -178,33 +187,70 @@ def _plt():
 
 
 def _save(fig, path):
+    if path is None:
+        return fig
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     _plt().close(fig)
+    return fig
 
 
 def _freqs(d):
     return np.geomspace(1.0, 0.5 * d.plant.fs * 0.999, 1200)
 
 
-def _fig_bode(d, path):
+#: The unit of the primary path's source where the built-in plant's model says it (the strut:
+#: the vibration generator's force on the base plate, plant.strut); unknown otherwise.
+_SOURCE_UNITS = {"strut": "N"}
+
+
+def _units(d):
+    """{"u": command, "y": sensor, "src": disturbance source} units, None where unknown: the
+    plant's own attributes, else the design file's [plant] input_unit / output_unit, else the
+    built-in plant's (emit.BUILTIN_UNITS)."""
+    from .emit import BUILTIN_UNITS
+    p, cfg = d.plant, (d.config or {}).get("plant", {}) or {}
+    u0, y0 = BUILTIN_UNITS.get(p.name, (None, None))
+    return {"u": getattr(p, "input_unit", None) or cfg.get("input_unit") or u0,
+            "y": getattr(p, "output_unit", None) or cfg.get("output_unit") or y0,
+            "src": getattr(p, "disturbance_unit", None) or _SOURCE_UNITS.get(p.name)}
+
+
+def _per(num, den):
+    """'V/N' for a gain's unit; None when either is unknown."""
+    return f"{num}/{den}" if num and den else None
+
+
+def _mark_segments(ax, sc):
+    for k in range(1, len(sc.segments)):
+        ax.axvline(k * sc.segment_s, color="0.4", ls="--", lw=0.8, gid="segment_change")
+
+
+def _fig_bode(d, path=None):
+    """One column a path (their units differ): the secondary path, command -> sensor, and the
+    primary path, disturbance source -> sensor; magnitude above, phase below."""
     plt = _plt()
     f = _freqs(d)
-    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for ss, label in ((d.plant.secondary, "secondary path (command -> sensor)"),
-                      (d.plant.primary, "primary path (disturbance -> sensor)")):
-        if ss is None:
-            continue
+    un = _units(d)
+    paths = [(d.plant.secondary, "secondary", "G", "secondary path: command", un["u"], "#1f77b4")]
+    if d.plant.primary is not None:
+        paths.append((d.plant.primary, "primary", "P", "primary path: disturbance source", un["src"], "#d62728"))
+    fig, ax = plt.subplots(2, len(paths), figsize=(5.2 * len(paths), 5.2), sharex=True, squeeze=False)
+    for j, (ss, gid, sym, what, unit_in, color) in enumerate(paths):
         h = ss.freqresp(f)
-        ax[0].semilogx(f, 20 * np.log10(np.abs(h)), label=label)
-        ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(h))), label=label)
-    ax[0].set_ylabel("magnitude (dB)")
-    ax[1].set_ylabel("phase (deg)")
-    ax[1].set_xlabel("frequency (Hz)")
-    ax[0].legend(fontsize=8)
-    ax[0].grid(True, which="both", alpha=0.3)
-    ax[1].grid(True, which="both", alpha=0.3)
-    _save(fig, path)
+        a0, a1 = ax[0, j], ax[1, j]
+        a0.semilogx(f, 20 * np.log10(np.abs(h)), color=color, gid=gid, label=f"{gid} path")
+        a1.semilogx(f, np.degrees(np.unwrap(np.angle(h))), color=color, gid=gid, label=f"{gid} path")
+        per = _per(un["y"], unit_in)
+        a0.set_ylabel(f"|{sym}| (dB re 1 {per})" if per else f"|{sym}| (dB)")
+        a1.set_ylabel(f"phase of {sym} (deg)")
+        a1.set_xlabel("frequency (Hz)")
+        yu = f" ({un['y']})" if un["y"] else ""
+        a0.set_title(f"{what}{f' ({unit_in})' if unit_in else ''} -> sensor{yu}", fontsize=9)
+        for a in (a0, a1):
+            a.grid(True, which="both", alpha=0.3)
+            a.set_xlim(f[0], f[-1])
+    return _save(fig, path)
 
 
 def _zeros(ss):
@@ -212,45 +258,98 @@ def _zeros(ss):
     return np.asarray(control.zeros(ss.to_control()))
 
 
-def _fig_pz(d, path):
+def _pz_zoom_window(p, z):
+    """The window of the zoom panel: the poles near z = 1 (angle below pi/4) of radius above
+    0.99, else the largest-radius one there, with z = 1 itself; the zeros in that box and a
+    margin. Returns (re_lo, re_hi, im_lo, im_hi), re_lo > 0 and re_hi <= 1.1."""
+    near = p[(np.abs(np.angle(p)) < np.pi / 4) & (np.abs(p) > 0.1)]
+    if len(near) == 0:
+        return 0.7, 1.05, -0.35, 0.35
+    sel = near[np.abs(near) > 0.99]
+    if len(sel) == 0:
+        sel = near[np.abs(near) >= np.max(np.abs(near)) - 1e-12]
+    re = np.concatenate([sel.real, [1.0]])
+    im = float(np.max(np.abs(sel.imag)))
+    lo, hi = float(re.min()), float(re.max())
+    dx, dy = hi - lo, 2 * im
+    px, py = max(0.15 * dx, 0.08 * dy, 2e-3), max(0.15 * dy, 2e-3)
+    return max(lo - px, 0.02), min(hi + px, 1.1), -(im + py), im + py
+
+
+def _fig_pz(d, path=None):
+    """The z-plane of the secondary path, whole, and zoomed onto the lightly damped poles near
+    z = 1 (each labelled with its frequency and damping)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5, 5))
-    t = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(t), np.sin(t), "k-", lw=0.5)
+    fs = d.plant.fs
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(10, 4.8))
+    t = np.linspace(0, 2 * np.pi, 2000)
     p, z = d.G.poles(), _zeros(d.G)
-    ax.plot(p.real, p.imag, "x", label="poles")
-    ax.plot(z.real, z.imag, "o", mfc="none", label="zeros")
-    lim = max(1.2, float(np.max(np.abs(np.concatenate([p, z])))) * 1.05 if len(z) else 1.2)
+    for a in (ax, az):
+        a.plot(np.cos(t), np.sin(t), "k-", lw=0.6, gid="unit_circle", label="unit circle")
+        a.plot(p.real, p.imag, "x", color="#1f77b4", ms=7, label="poles")
+        a.plot(z.real, z.imag, "o", mfc="none", color="#ff7f0e", label="zeros")
+        a.axhline(0, color="0.7", lw=0.5)
+        a.axvline(0, color="0.7", lw=0.5)
+        a.set_xlabel("Re z")
+        a.set_ylabel("Im z")
+        a.grid(True, alpha=0.3)
+    # zeros far outside (gipsa: -6.5) would shrink the circle to a dot: they are listed instead
+    allr = np.abs(np.concatenate([p, z]))
+    lim = max(1.2, 1.05 * float(np.max(allr[allr <= 1.6], initial=0.0)))
+    far = z[np.abs(z) > lim]
+    if len(far):
+        ax.text(0.02, 0.02, "off the axes: zeros at " + ", ".join(f"{q.real:.3g}" + (f"{q.imag:+.3g}j" if q.imag else "")
+                                                                 for q in far[:4]) + (" ..." if len(far) > 4 else ""),
+                transform=ax.transAxes, fontsize=7, color="#ff7f0e")
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     ax.set_title("secondary path, z-plane")
-    _save(fig, path)
+    x0, x1, y0, y1 = _pz_zoom_window(p, z)
+    az.set_xlim(x0, x1)
+    az.set_ylim(y0, y1)
+    from matplotlib.patches import Rectangle
+    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="0.3", ls=":", lw=0.8))
+    for q in p:
+        if q.imag > 0 and x0 <= q.real <= x1 and y0 <= q.imag <= y1:   # the complex modes
+            s = np.log(q) * fs
+            fq, zeta = abs(s) / (2 * np.pi), -s.real / abs(s)
+            az.annotate(f"{fq:.3g} Hz, ζ {zeta:.2g}", (q.real, q.imag), xytext=(4, 4),
+                        textcoords="offset points", fontsize=7, color="#1f77b4")
+    az.set_title("zoom: the lightly damped poles near z = 1", fontsize=10)
+    return _save(fig, path)
 
 
-def _fig_transmissibility(d, theta, path):
+def _fig_transmissibility(d, theta, path=None):
+    """Returns (f, S0, S1, fig): the grid and the sensitivity functions for the margins."""
     plt = _plt()
     f = _freqs(d)
+    un = _units(d)
     S0 = youla.sensitivity(d.G, d.central, d.basis, d.Fz, np.zeros(d.basis.n_q), f)
     S1 = youla.sensitivity(d.G, d.central, d.basis, d.Fz, theta, f)
-    P = d.plant.primary.freqresp(f) if d.plant.primary is not None else np.ones_like(f)
-    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    has_p = d.plant.primary is not None
+    P = d.plant.primary.freqresp(f) if has_p else np.ones_like(f)
+    fig, ax = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
     ax[0].semilogx(f, 20 * np.log10(np.abs(P)), "k", label="open loop (passive)")
     ax[0].semilogx(f, 20 * np.log10(np.abs(P * S0)), "--", label="with the LQG loop")
     ax[0].semilogx(f, 20 * np.log10(np.abs(P * S1)), label="with the adaptive loop converged")
-    ax[0].set_ylabel("primary path (dB)")
+    per = _per(un["y"], un["src"]) if has_p else None
+    ax[0].set_ylabel(("disturbance -> sensor" if has_p else "|S| (no primary path)")
+                     + (f" (dB re 1 {per})" if per else " (dB)"))
+    ax[0].set_title("primary-path transmissibility" if has_p else "transmissibility (no primary path: S alone)",
+                    fontsize=10)
     ax[0].legend(fontsize=8)
     ax[1].semilogx(f, 20 * np.log10(np.abs(S0)), "--", label="S, LQG loop")
     ax[1].semilogx(f, 20 * np.log10(np.abs(S1)), label="S, adaptive loop converged")
-    ax[1].axhline(6.0, color="r", lw=0.5)
-    ax[1].set_ylabel("sensitivity (dB)")
+    ax[1].axhline(6.0, color="r", lw=0.5, label="+6 dB")
+    ax[1].set_ylabel("sensitivity |S| (dB)")
     ax[1].set_xlabel("frequency (Hz)")
     ax[1].legend(fontsize=8)
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-    _save(fig, path)
-    return f, S0, S1
+        a.set_xlim(f[0], f[-1])
+    return f, S0, S1, _save(fig, path)
 
 
 def _margins(f, S):
@@ -273,44 +372,105 @@ def _margins(f, S):
             "sensitivity_peak_hz": float(f[int(np.argmax(np.abs(S)))])}
 
 
-def _fig_time(r, path, title):
+def _fig_time(r, path=None, title="", unit=None):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(r.t, r.e_off, "k", lw=0.5, label="regulator off")
     ax.plot(r.t, r.e, "r", lw=0.5, label="regulator on")
+    _mark_segments(ax, r.scenario)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("residual (V)")
-    ax.set_title(title)
+    ax.set_ylabel(f"residual ({unit})" if unit else "residual (sensor units)")
+    ax.set_xlim(r.t[0], r.t[-1])
+    ax.set_title(title + (" (dashed: segment changes)" if len(r.scenario.segments) > 1 else ""))
     ax.legend(fontsize=8, loc="upper right")
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def _fig_psd(r, path, title):
+def _fig_psd(r, path=None, title="", unit=None):
+    """One row a segment, over the steady-state window of the metrics (simulate.metrics: from
+    settle_s, at most half the segment, after the segment's start to its end): the whole band on
+    a log axis, and the tone band (0.7 x the lowest to 1.3 x the highest tone) on a linear axis
+    with each tone marked."""
     plt = _plt()
     sc, fs = r.scenario, r.fs
     n_seg = int(round(sc.segment_s * fs))
     settle = int(round(min(sc.settle_s, 0.5 * sc.segment_s) * fs))
-    f, P_on = sim._welch(r.e[settle:n_seg], fs)
-    _, P_off = sim._welch(r.e_off[settle:n_seg], fs)
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    ax.plot(f, 10 * np.log10(P_off), "k", lw=0.7, label="regulator off")
-    ax.plot(f, 10 * np.log10(P_on), "r", lw=0.7, label="regulator on")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("PSD (dB V^2/Hz)")
-    ax.set_xlim(0, 0.5 * fs)
-    ax.set_title(title + " (first segment, steady state)")
-    ax.legend(fontsize=8)
-    _save(fig, path)
+    segs = r.metrics.get("segments", []) if r.metrics else []
+    n = len(sc.segments)
+    fig, axes = plt.subplots(n, 2, figsize=(10, 0.6 + 2.6 * n), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.15, 1]})
+    ylab = f"PSD (dB {unit}²/Hz)" if unit else "PSD (dB re 1 unit²/Hz)"
+    for i, tones in enumerate(sc.segments):
+        a, b = i * n_seg + settle, min((i + 1) * n_seg, len(r.e))
+        f, P_on = sim._welch(r.e[a:b], fs)
+        _, P_off = sim._welch(r.e_off[a:b], fs)
+        L_on, L_off = 10 * np.log10(P_on), 10 * np.log10(P_off)
+        af, az = axes[i]
+        tz = ", ".join(f"{t:g}" for t in tones)
+        att = f"; 20 lg(On/Off) {segs[i]['attenuation_db']:.1f} dB" if i < len(segs) else ""
+        af.semilogx(f[1:], L_off[1:], "k", lw=0.7, label="regulator off")
+        af.semilogx(f[1:], L_on[1:], "r", lw=0.7, label="regulator on")
+        af.set_xlim(f[1], 0.5 * fs)
+        af.set_title(f"{title}, segment {i + 1}/{n}: tones {tz} Hz" if n > 1 else f"{title}: tones {tz} Hz",
+                     fontsize=9)
+        for t in tones:
+            af.axvline(t, color="b", ls=":", lw=0.8, gid="tone")
+        if tones:
+            lo, hi = max(0.7 * min(tones), f[1]), min(1.3 * max(tones), 0.5 * fs)
+            df = f[1] - f[0]
+            m = (f >= lo - df) & (f <= hi + df)
+            az.plot(f[m], L_off[m], "k", lw=0.8, label="regulator off")
+            az.plot(f[m], L_on[m], "r", lw=0.8, label="regulator on")
+            az.set_xlim(lo, hi)
+            for t in tones:
+                az.axvline(t, color="b", ls=":", lw=0.9, gid="tone")
+                az.text(t, 0.98, f" {t:g} Hz", transform=az.get_xaxis_transform(), rotation=90,
+                        va="top", ha="right", fontsize=7, color="b",
+                        bbox={"fc": "white", "ec": "none", "alpha": 0.75, "pad": 0.5})
+        else:
+            az.text(0.5, 0.5, "no tones in this segment", transform=az.transAxes, ha="center")
+        az.set_title(f"tone band, steady state {a / fs:.2f}-{b / fs:.2f} s{att}", fontsize=9)
+        for ax in (af, az):
+            ax.set_ylabel(ylab, fontsize=8)
+            ax.grid(True, which="both", alpha=0.3)
+        if i == n - 1:
+            af.set_xlabel("frequency (Hz), log axis")
+            az.set_xlabel("frequency (Hz)")
+        if i == 0:
+            af.legend(fontsize=7, loc="lower left")
+    return _save(fig, path)
 
 
-def _fig_theta(r, path, title):
+def _fig_theta(r, path=None, title=""):
+    """theta_i over time, each labelled (THETA_LEGEND_MAX, THETA_LABELLED: the compact rule for
+    a long theta), with the segment changes marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    ax.plot(r.t, r.theta, lw=0.7)
+    th = np.asarray(r.theta)
+    n_q = th.shape[1] if th.ndim == 2 else 0
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    if n_q <= THETA_LEGEND_MAX:
+        labelled = range(n_q)
+    else:
+        labelled = sorted(np.argsort(-np.max(np.abs(th), axis=0))[:THETA_LABELLED])
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    named, rest = [], []
+    for j in range(n_q):
+        if j in labelled:
+            named += ax.plot(r.t, th[:, j], lw=0.8, color=cycle[j % len(cycle)] if n_q <= len(cycle) else None,
+                             label=rf"$\theta_{{{j}}}$")
+        else:
+            rest += ax.plot(r.t, th[:, j], lw=0.5, color="0.65", zorder=1)
+    if rest:
+        rest[0].set_label(f"the other {len(rest)}")
+    _mark_segments(ax, r.scenario)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("theta")
-    ax.set_title(title)
-    _save(fig, path)
+    ax.set_xlim(r.t[0], r.t[-1])
+    ax.set_title(title + (" (dashed: segment changes)" if len(r.scenario.segments) > 1 else ""))
+    if n_q:
+        ax.legend(handles=named + rest[:1], fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  handlelength=1.2, borderaxespad=0)
+    return _save(fig, path)
 
 
 # -- the report ---------------------------------------------------------------------------
@@ -404,8 +564,10 @@ def _build(d, out, segment_s, prog, bases, hinf):
               f"{np.max(np.abs(poles)):.6f}; {nmp} zeros outside the unit circle (non-minimum phase). "
               f"Realization of the regulator: {d.realization}; the condition number of the plant's modal "
               f"transform is {cond:.3g}."),
-        img("plant_bode.png", "Bode diagram of the secondary and primary paths (the paper's Fig. 8)"),
-        img("plant_pz.png", "Poles and zeros of the secondary path")]))
+        img("plant_bode.png", "Bode diagram of the secondary path (left) and the primary path (right), each on "
+                              "its own axes (the paper's Fig. 8)"),
+        img("plant_pz.png", "Poles and zeros of the secondary path; right: zoom onto the lightly damped poles "
+                            "near z = 1")]))
 
     # the scenarios, float32 (the design's precision) first
     runs = {}
@@ -418,7 +580,7 @@ def _build(d, out, segment_s, prog, bases, hinf):
     theta_conv = first.theta[-1]
 
     # the central controller
-    f, S0, S1 = _fig_transmissibility(d, theta_conv, out / "transmissibility.png")
+    f, S0, S1, _ = _fig_transmissibility(d, theta_conv, out / "transmissibility.png")
     mg0, mg1 = _margins(f, S0), _margins(f, S1)
     doc["margins"] = {"lqg": mg0, "adaptive": mg1}
     fmt = lambda v, u: "-" if v is None else f"{v:.2f}{u}"  # noqa: E731
@@ -442,16 +604,18 @@ def _build(d, out, segment_s, prog, bases, hinf):
               "whole runs; this table is the linear picture at one theta."),
         ("table", _tolerance_table(d, theta_conv, doc))]))
 
+    y_unit = _units(d)["y"]
     for name, r in runs.items():
-        _fig_time(r, out / f"{name}_time.png", f"{name}: residual")
-        _fig_psd(r, out / f"{name}_psd.png", f"{name}: PSD")
+        _fig_time(r, out / f"{name}_time.png", f"{name}: residual", y_unit)
+        _fig_psd(r, out / f"{name}_psd.png", f"{name}: PSD", y_unit)
         _fig_theta(r, out / f"{name}_theta.png", f"{name}: theta")
         sections.append((f"Scenario {name}", [
             ("p", f"{r.scenario.description or name}; sensor noise sigma {r.scenario.noise_std:g}; "
                   f"{r.scenario.segment_s:g} s a segment."),
             ("table", _table1(name, r.metrics)),
             img(f"{name}_time.png", "Residual, regulator off and on (the paper's Figs. 13 and 16)"),
-            img(f"{name}_psd.png", "PSD, regulator off and on (Fig. 14)"),
+            img(f"{name}_psd.png", "PSD, regulator off and on, each segment's steady state: the whole band "
+                                   "(log axis) and the tone band with the tones dotted (Fig. 14)"),
             img(f"{name}_theta.png", "theta over time (Figs. 15 and 17)")]))
 
     # the Q basis compared, on the first scenario
@@ -506,8 +670,9 @@ def _build(d, out, segment_s, prog, bases, hinf):
         rh = _run(d, sc, "float64", prog, f"{base_name}, H-infinity", regulator=LTIRegulator(K, d.basis.n_q))
         hs, ad = rh.metrics["segments"][0], first.metrics["segments"][0]
         doc["hinf"] = {"gamma": gamma, "model_order": order, "full_order": full, "metrics": rh.metrics}
-        _fig_time(rh, out / "hinf_time.png", f"{base_name}: residual with the H-infinity controller")
-        _fig_psd(rh, out / "hinf_psd.png", f"{base_name}: PSD with the H-infinity controller")
+        _fig_time(rh, out / "hinf_time.png", f"{base_name}: residual with the H-infinity controller",
+                  _units(d)["y"])
+        _fig_psd(rh, out / "hinf_psd.png", f"{base_name}: PSD, H-infinity controller", _units(d)["y"])
         items = [
             ("p", f"H-infinity controller from the weights of the paper's eqs. (30)-(31) (augw, hinfsyn; "
                   f"gamma = {gamma:.3f}; model order {order} of {full}, with the one-sample computation delay). "

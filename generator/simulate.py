@@ -7,8 +7,9 @@ Metric definitions (docs/simulation.md):
 - sigma_on / sigma_off: standard deviation of the residual over that window, regulator on /
   off (off: no command at all), with the same disturbance and noise sequences;
   attenuation_db = 20 lg(sigma_on / sigma_off) (Table 1's last row);
-- tone suppression: Welch PSD (Hann, ~1 Hz bins) over the window; at each tone the bin of the
-  off-run's peak within +/- 2 bins; suppression = 10 lg(P_off / P_on) at that bin;
+- tone suppression: each tone's amplitude at its own frequency, from one Hann-weighted
+  least-squares fit over the window of a constant and a cosine and sine at every tone of the
+  segment (``tone_amplitudes``); suppression = 20 lg(A_off / A_on);
 - largest amplification: max over bins above 2 Hz of 10 lg(P_on / P_off);
 - response time after a change: the time from the change until the residual's RMS over a
   centred 50 ms window falls to and stays below 2 x the segment's steady-state sigma_on;
@@ -246,14 +247,10 @@ class Run:
     metrics: dict = field(default_factory=dict)
 
 
-def run(design, sc, precision=None, record_states=False, on_sample=None, regulator=None):
-    """Simulate the scenario with the regulator on and off; returns a Run with metrics.
-    ``on_sample(k, y, reg)``, if given, is called after each update with the measurement the
-    regulator consumed (after the ADC), e.g. to run a compiled regulator in lockstep.
-    ``regulator``: a fresh reference Regulator to use (default: one built from the design)."""
-    precision = precision or design.precision
-    from .design import coefficients
-    reg = regulator if regulator is not None else Regulator(coefficients(design), precision)
+def _inputs(design, sc):
+    """What a run of ``sc`` feeds the loop: the disturbance at the sensor (with the bursts and
+    silences applied), the sensor noise, the sensor faults as (fault, first, end) samples, and
+    the true plant."""
     wd = disturbance(design, sc)
     n = wd.shape[0]
     rng = np.random.default_rng(sc.seed + 1000)
@@ -269,16 +266,48 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
         elif f.kind == "silence":
             wd[a:b] = 0.0
     sensor = [(f, a, b) for f, a, b in windows if f.kind in ("nan", "stuck", "spike")]
-    held = 0.0
     G = perturbed(design.G, sc.plant_frequency_scale, sc.plant_damping_scale)
+    return wd, noise, sensor, G
+
+
+def _converters(sc):
+    lsb_a = 2.0 * sc.adc_full_scale / 2 ** sc.adc_bits if sc.adc_bits else 0.0
+    lsb_d = 2.0 * sc.dac_full_scale / 2 ** sc.dac_bits if sc.dac_bits else 0.0
+    return lsb_a, sc.adc_full_scale, lsb_d, sc.dac_full_scale
+
+
+def _sensor_fault(sensor, k, y, held, adc_fs):
+    """The measurement the regulator gets at sample k, and whether a sensor fault made it."""
+    faulty = False
+    for f, a, b in sensor:
+        if a <= k < b:
+            faulty = True
+            if f.kind == "nan":
+                y = float("nan")
+            elif f.kind == "stuck":
+                y = held
+            elif (k - a) % f.period == 0:
+                y = f.value * adc_fs
+    return y, faulty
+
+
+def run(design, sc, precision=None, record_states=False, on_sample=None, regulator=None):
+    """Simulate the scenario with the regulator on and off; returns a Run with metrics.
+    ``on_sample(k, y, reg)``, if given, is called after each update with the measurement the
+    regulator consumed (after the ADC), e.g. to run a compiled regulator in lockstep.
+    ``regulator``: a fresh reference Regulator to use (default: one built from the design)."""
+    precision = precision or design.precision
+    from .design import coefficients
+    reg = regulator if regulator is not None else Regulator(coefficients(design), precision)
+    wd, noise, sensor, G = _inputs(design, sc)
+    n = wd.shape[0]
+    held = 0.0
     A, B, C = G.A, G.B, G.C
     x = np.zeros(G.n)
     e = np.empty(n)
     u_log = np.empty(n)
     th = np.empty((n, design.basis.n_q))
-    adc_b, adc_fs, dac_b, dac_fs = sc.adc_bits, sc.adc_full_scale, sc.dac_bits, sc.dac_full_scale
-    lsb_a = 2.0 * adc_fs / 2 ** adc_b if adc_b else 0.0
-    lsb_d = 2.0 * dac_fs / 2 ** dac_b if dac_b else 0.0
+    lsb_a, adc_fs, lsb_d, dac_fs = _converters(sc)
     states = [] if record_states else None
     for k in range(n):
         u = float(reg.output())
@@ -288,16 +317,7 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
         e[k] = y
         if lsb_a:
             y = min(max(round(y / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
-        faulty = False
-        for f, a, b in sensor:
-            if a <= k < b:
-                faulty = True
-                if f.kind == "nan":
-                    y = float("nan")
-                elif f.kind == "stuck":
-                    y = held
-                elif (k - a) % f.period == 0:
-                    y = f.value * adc_fs
+        y, faulty = _sensor_fault(sensor, k, y, held, adc_fs)
         if not faulty:
             held = y
         reg.update(y)
@@ -316,10 +336,78 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
     return r
 
 
+def run_many(design, scenarios, precision=None):
+    """``run`` of each scenario (all of the same length), stepped together: the reference as
+    one ``BatchRegulator``, which gives each run the bits a ``Regulator`` of its own would
+    (tests/test_batch.py), at a fraction of the cost from about two runs on. The plant of each
+    run takes the same operations as in ``run``, so each Run, metrics included, is the one
+    ``run`` returns."""
+    from .batch import BatchRegulator
+    from .design import coefficients
+    precision = precision or design.precision
+    R = len(scenarios)
+    if R == 1:
+        return [run(design, scenarios[0], precision)]
+    ins = [_inputs(design, sc) for sc in scenarios]
+    n = ins[0][0].shape[0]
+    if any(i[0].shape[0] != n for i in ins):
+        raise ValueError("run_many: the scenarios must have the same length")
+    conv = [_converters(sc) for sc in scenarios]
+    reg = BatchRegulator(coefficients(design), precision, R)
+    xs = [np.zeros(i[3].n) for i in ins]
+    held = [0.0] * R
+    e = np.empty((R, n))
+    u_log = np.empty((R, n))
+    th = np.empty((R, n, design.basis.n_q))
+    y = np.empty(R)
+    for k in range(n):
+        us = reg.output().tolist()
+        for j in range(R):
+            wd, noise, sensor, G = ins[j]
+            lsb_a, adc_fs, lsb_d, dac_fs = conv[j]
+            u = us[j]
+            if lsb_d:
+                u = min(max(round(u / lsb_d) * lsb_d, -dac_fs), dac_fs - lsb_d)
+            yj = float(G.C @ xs[j]) + wd[k] + noise[k]
+            e[j, k] = yj
+            if lsb_a:
+                yj = min(max(round(yj / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
+            yj, faulty = _sensor_fault(sensor, k, yj, held[j], adc_fs)
+            if not faulty:
+                held[j] = yj
+            y[j] = yj
+            xs[j] = G.A @ xs[j] + G.B * u
+            u_log[j, k] = u
+        reg.update(y)
+        th[:, k] = reg.theta
+    runs = []
+    for j, sc in enumerate(scenarios):
+        r = Run(np.arange(n) / design.plant.fs, e[j], ins[j][0] + ins[j][1], u_log[j], th[j], sc, design.plant.fs)
+        r.metrics = metrics(r)
+        runs.append(r)
+    return runs
+
+
 def _welch(x, fs):
     nper = int(2 ** np.floor(np.log2(fs)))  # ~1 Hz bins
     nper = min(nper, len(x))
     return scipy.signal.welch(x, fs, window="hann", nperseg=nper, detrend="constant")
+
+
+def tone_amplitudes(x, fs, tones):
+    """Amplitude of each tone in ``x`` at exactly its frequency: a Hann-weighted least-squares
+    fit of a constant plus a cosine and sine per tone, all tones at once. Unlike a PSD bin, the
+    joint fit separates tones closer than the window's resolution (60 and 65 Hz over 3 s), and
+    the taper keeps the rest of the spectrum from leaking into the estimate."""
+    n = len(x)
+    t = np.arange(n) / fs
+    w = np.sqrt(np.hanning(n + 2)[1:-1])
+    cols = [np.ones(n)]
+    for f in tones:
+        cols += [np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)]
+    M = np.stack(cols, axis=1) * w[:, None]
+    coef = np.linalg.lstsq(M, np.asarray(x, float) * w, rcond=None)[0]
+    return np.hypot(coef[1::2], coef[2::2])
 
 
 def metrics(r):
@@ -334,13 +422,8 @@ def metrics(r):
         s_on, s_off = float(np.std(on)), float(np.std(off))
         f, P_on = _welch(on, fs)
         _, P_off = _welch(off, fs)
-        df = f[1] - f[0]
-        supp = {}
-        for tone in tones:
-            j0 = int(round(tone / df))
-            js = np.arange(max(1, j0 - 2), min(len(f), j0 + 3))
-            j = js[np.argmax(P_off[js])]
-            supp[f"{tone:g}"] = float(10 * np.log10(P_off[j] / P_on[j]))
+        a_on, a_off = tone_amplitudes(on, fs, tones), tone_amplitudes(off, fs, tones)
+        supp = {f"{tone:g}": float(20 * np.log10(a_off[i] / a_on[i])) for i, tone in enumerate(tones)}
         mask = f > 2.0
         ratio = 10 * np.log10(P_on[mask] / P_off[mask])
         jmax = int(np.argmax(ratio))
@@ -439,8 +522,11 @@ def fault_run(design, sc, precision=None, regulator=None, on_sample=None, make_r
             b = int(round(f.end_s * fs))
             nxt = min([s for s in starts if s >= b] + [len(r.e)])
             t = _settle_time(rms, k * twin_rms, b, nxt, win) / fs
+            c = min(b + int(round(t * fs)), nxt - 1)
             rec.append({"kind": f.kind, "start_s": f.start_s, "end_s": f.end_s, "value": f.value, "recovery_s": t,
-                        "twin_sigma": float(np.std(twin.e[b:nxt])), "sigma": float(np.std(r.e[b:nxt]))})
+                        "twin_sigma": float(np.std(twin.e[b:nxt])), "sigma": float(np.std(r.e[b:nxt])),
+                        "twin_sigma_recovered": float(np.std(twin.e[c:nxt])),
+                        "sigma_recovered": float(np.std(r.e[c:nxt]))})
         r.twin = twin
     r.metrics["recovery"] = rec
     return r

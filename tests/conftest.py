@@ -1,3 +1,8 @@
+import fcntl
+import importlib.util
+import pickle
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,6 +17,41 @@ def strut():
 @pytest.fixture(scope="session")
 def gipsa():
     return D.load_design("gipsa")
+
+
+def _figures_module():
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "figures.py"
+    spec = importlib.util.spec_from_file_location("figures", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+FIGURES = _figures_module()
+
+
+@pytest.fixture(scope="session")
+def figure_source(tmp_path_factory):
+    """figure_source(name) -> (printed text, JSON document) of one source of
+    benchmarks/figures.py, run once for the whole session: the pytest-xdist workers share one
+    result through a locked file, so the docs' figures and the tests that assert on the same
+    run cost one run."""
+    root = tmp_path_factory.getbasetemp()
+    if root.name.startswith("popen-gw"):
+        root = root.parent
+    folder = root / "figure-sources"
+    folder.mkdir(exist_ok=True)
+
+    def get(name):
+        path = folder / f"{name}.pickle"
+        with open(folder / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if path.exists():
+                return pickle.loads(path.read_bytes())
+            result = FIGURES.SOURCES[name]()
+            path.write_bytes(pickle.dumps(result))
+            return result
+    return get
 
 
 def bits(a):
@@ -29,11 +69,12 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_json_never_overwrites", "test_each_check_catches", "test_the_largest_accepted_limits",
               "test_scenario_fault_and_model_numbers", "test_every_numeric_key_at_its_extremes",
               "test_report_keeps_a_file", "test_related_names_and_every_c_header",
-              "test_misra_rules_reported")
+              "test_misra_rules_reported", "test_quoted_figures")
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         mod = item.module.__name__.rsplit(".", 1)[-1]
-        if mod in SLOW_MODULES or item.name.startswith(SLOW_TESTS):
+        quick_figures = item.name.startswith("test_quoted_figures") and ("[modes-" in item.name or "[design-" in item.name)
+        if mod in SLOW_MODULES or (item.name.startswith(SLOW_TESTS) and not quick_figures):
             item.add_marker(pytest.mark.slow)

@@ -33,11 +33,19 @@ def gen(tmp_path, spec="strut", name="g", **ov):
 
 @pytest.mark.parametrize("spec", ["strut", "gipsa"])
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_bit_exact_full_scenarios(tmp_path, spec, precision):
-    d, out = gen(tmp_path, spec, precision=precision)
-    rep = V.verify_dir(d, out, precision, ("case1", "case2"), random_runs=1, random_samples=1000)
-    assert rep.ok, rep.mismatch
-    n = {r["run"]: r["samples"] for r in rep.runs}
+def test_bit_exact_full_scenarios(tmp_path, spec, precision, figure_source):
+    if (spec, precision) == ("strut", "float32"):
+        # `ykgen verify strut`, the run the README quotes
+        _, doc = figure_source("verify-strut")
+        p, = doc["precisions"]
+        assert doc["ok"] and p["ok"] and p["precision"] == precision and p["mismatch"] is None
+        n = {r["run"]: r["samples"] for r in p["runs"]}
+        d = D.load_design(spec)
+    else:
+        d, out = gen(tmp_path, spec, precision=precision)
+        rep = V.verify_dir(d, out, precision, ("case1", "case2"), random_runs=1, random_samples=1000)
+        assert rep.ok, rep.mismatch
+        n = {r["run"]: r["samples"] for r in rep.runs}
     assert n["scenario case1"] == int(10 * d.plant.fs) and n["scenario case2"] == int(15 * d.plant.fs)
 
 

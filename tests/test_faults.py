@@ -67,34 +67,34 @@ def test_dropout_holds_command_at_zero_and_pauses_adaptation(compiled):
     assert d.holdoff == round(0.05 * fs)
 
 
+def _faults(figure_source, name):
+    """`ykgen simulate strut --scenario faults`'s metrics of one scenario: the run the docs
+    quote (with the reference; the C is the same bits, test_fault_scenario_bit_exact...)."""
+    _, doc = figure_source("faults-strut")
+    return next(m for m in doc["scenarios"] if m["scenario"] == name)
+
+
 @pytest.mark.parametrize("name", ["fault-nan", "fault-stuck", "fault-spike", "fault-silence", "fault-saturation"])
-def test_recovery_within_one_db_of_fault_free_run_within_one_second(compiled, name):
-    d, make_c = compiled
-    r = S.fault_run(d, S.scenario(d, name), make_regulator=make_c)
-    rec = r.metrics["recovery"]
+def test_recovery_within_one_db_of_fault_free_run_within_one_second(figure_source, name):
+    rec = _faults(figure_source, name)["recovery"]
     assert len(rec) == 1
-    print(name, rec[0])
     assert rec[0]["recovery_s"] <= 1.0
-    # and the faulty run's residual after recovery is the fault-free run's, within 1 dB
-    fs = d.plant.fs
-    k = int(round((rec[0]["end_s"] + 1.0) * fs))
-    on, twin = np.std(r.e[k:]), np.std(r.twin.e[k:])
-    assert 20 * np.log10(on / twin) <= 1.0
+    # and over the rest of the run after the recovery, the residual is the fault-free run's
+    # within 1 dB
+    assert 20 * np.log10(rec[0]["sigma_recovered"] / rec[0]["twin_sigma_recovered"]) <= 1.0
 
 
 @pytest.mark.parametrize("name", ["fault-jumps", "plant-low", "plant-high"])
-def test_recovery_after_each_change_within_one_second(compiled, name):
+def test_recovery_after_each_change_within_one_second(figure_source, name):
     # Each change of tones against a run that had the new tones from its start; with the plant
     # shifted, against the shifted plant with those tones from the start.
-    d, make_c = compiled
-    r = S.fault_run(d, S.scenario(d, name), make_regulator=make_c)
-    segs = r.metrics["segments"][1:]
+    m = _faults(figure_source, name)
+    segs = m["segments"][1:]
     assert len(segs) >= 2
     for seg in segs:
-        print(name, seg["tones_hz"], seg["recovery_s"], seg["max_amplification_db"])
         assert seg["recovery_s"] <= 1.0
     # the shifted plants stay stable and the regulator still works on them
-    assert max(s["attenuation_db"] for s in r.metrics["segments"]) <= -20.0
+    assert max(s["attenuation_db"] for s in m["segments"]) <= -20.0
 
 
 def test_recovery_metric_can_fail(compiled):

@@ -112,10 +112,13 @@ def test_d2c_tustin_keeps_the_frequency_response():
     np.testing.assert_allclose(got, d.G.freqresp(f), rtol=1e-7)
 
 
-def test_gipsa_and_mat_plant_reports(tmp_path):
+def test_gipsa_report(tmp_path):
     d = D.load_design("gipsa")
     doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("kautz",))
     _check_report(tmp_path / "gipsa", doc)
+
+
+def test_mat_plant_report(tmp_path):
     # a user plant from a MATLAB file: the strut's model saved as (A, B, C, D, Ts)
     s = D.load_design("strut")
     G = s.G
@@ -192,3 +195,107 @@ def test_tolerance_table_central_loop_against_python_control(strut_report):
         expect = max(float(np.max(np.abs(loop.poles()))), float(np.max(np.abs(q_poles))))
         assert abs(rows[key]["central_radius"] - expect) < 1e-9, (key, rows[key], expect)
         assert rows[key]["converged_radius"] > 0
+
+
+# -- the figures, read from their matplotlib objects ----------------------------------------
+
+def _markers(ax, gid):
+    return sorted(float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_gid() == gid)
+
+
+@pytest.fixture(scope="module")
+def strut_case2():
+    """case two (three segments of two tones), shortened as the report shortens it."""
+    d = D.load_design("strut")
+    return d, S.run(d, R._shorten(S.scenario(d, "case2"), SEG))
+
+
+def test_psd_figure_a_row_per_segment_log_band_and_tone_zoom(strut_case2, tmp_path):
+    d, r = strut_case2
+    sc, fs = r.scenario, r.fs
+    fig = R._fig_psd(r, tmp_path / "psd.png", "case2: PSD", "V")
+    _check_png(tmp_path / "psd.png")
+    assert len(sc.segments) == 3 and len(fig.axes) == 2 * len(sc.segments)   # full band, zoom: a row each
+    n_seg = int(round(sc.segment_s * fs))
+    settle = int(round(min(sc.settle_s, 0.5 * sc.segment_s) * fs))
+    for i, tones in enumerate(sc.segments):
+        full, zoom = fig.axes[2 * i], fig.axes[2 * i + 1]
+        assert full.get_xscale() == "log" and full.get_xlim()[0] > 0
+        assert ", ".join(f"{t:g}" for t in tones) in full.get_title()
+        lo, hi = zoom.get_xlim()
+        assert zoom.get_xscale() == "linear" and 0 < lo < min(tones) and max(tones) < hi < 0.5 * fs
+        np.testing.assert_allclose((lo, hi), (0.7 * min(tones), 1.3 * max(tones)))
+        assert _markers(zoom, "tone") == sorted(tones) and _markers(full, "tone") == sorted(tones)
+        assert {f"{t:g} Hz" for t in tones} <= {t.get_text().strip() for t in zoom.texts}
+        assert zoom.get_ylabel() and "V" in full.get_ylabel()
+        # the metrics' steady-state window of this segment, not the first segment's
+        f, P = S._welch(r.e[i * n_seg + settle:(i + 1) * n_seg], fs)
+        on = [ln for ln in full.get_lines() if ln.get_label() == "regulator on"][0]
+        np.testing.assert_allclose(on.get_ydata(), 10 * np.log10(P[1:]))
+    assert fig.axes[-2].get_xlabel() and fig.axes[-1].get_xlabel()
+
+
+def test_theta_figure_legend_and_segment_changes(strut_case2):
+    import dataclasses
+    d, r = strut_case2
+    fig = R._fig_theta(r, None, "case2: theta")
+    ax = fig.axes[0]
+    n_q = r.theta.shape[1]
+    assert n_q == d.basis.n_q <= R.THETA_LEGEND_MAX
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [rf"$\theta_{{{j}}}$" for j in range(n_q)]
+    np.testing.assert_allclose(_markers(ax, "segment_change"), [SEG, 2 * SEG])
+    # a long theta: only the largest few are named, the rest under one entry
+    n = 16
+    scale = np.array([(j * 7) % n + 1.0 for j in range(n)])        # a permutation of 1..16
+    big = dataclasses.replace(r, theta=np.outer(np.sin(r.t), scale))
+    texts = [t.get_text() for t in R._fig_theta(big, None, "x").axes[0].get_legend().get_texts()]
+    largest = sorted(np.argsort(-scale)[:R.THETA_LABELLED])
+    assert texts == [rf"$\theta_{{{j}}}$" for j in largest] + [f"the other {n - R.THETA_LABELLED}"]
+
+
+def test_time_figure_segment_changes_and_unit(strut_case2):
+    d, r = strut_case2
+    ax = R._fig_time(r, None, "case2: residual", R._units(d)["y"]).axes[0]
+    assert ax.get_ylabel() == "residual (V)" and ax.get_xlabel() == "time (s)"
+    np.testing.assert_allclose(_markers(ax, "segment_change"), [SEG, 2 * SEG])
+
+
+@pytest.mark.parametrize("name", ["strut", "gipsa"])
+def test_pz_figure_labels_unit_circle_and_zoom_near_one(name):
+    d = D.load_design(name)
+    fig = R._fig_pz(d)
+    assert len(fig.axes) == 2
+    full, zoom = fig.axes
+    for ax in (full, zoom):
+        assert ax.get_xlabel() == "Re z" and ax.get_ylabel() == "Im z"
+        assert any(ln.get_gid() == "unit_circle" for ln in ax.get_lines())
+    (x0, x1), (y0, y1) = zoom.get_xlim(), zoom.get_ylim()
+    assert 0 < x0 < x1 <= 1.1 and y0 < 0 < y1
+    assert x1 - x0 < 0.5 * (full.get_xlim()[1] - full.get_xlim()[0])
+    # the lightly damped poles near z = 1 are in the window: strut's 42 Hz mode, gipsa's 47 Hz mode
+    p = d.G.poles()
+    near = p[(np.abs(p) > 0.99) & (np.abs(np.angle(p)) < np.pi / 4)]
+    assert len(near) and np.all((near.real > x0) & (near.real < x1) & (near.imag > y0) & (near.imag < y1))
+    hz = [float(t.get_text().split()[0]) for t in zoom.texts]
+    f_main = {"strut": 41.8, "gipsa": 47.4}[name]
+    assert any(abs(h - f_main) < 0.1 for h in hz), hz
+
+
+def test_bode_and_transmissibility_paths_on_their_own_axes():
+    d = D.load_design("strut")
+    fig = R._fig_bode(d)
+    where = {g: [ax for ax in fig.axes if any(ln.get_gid() == g for ln in ax.get_lines())]
+             for g in ("secondary", "primary")}
+    assert len(where["secondary"]) == 2 and len(where["primary"]) == 2       # magnitude and phase each
+    assert not set(map(id, where["secondary"])) & set(map(id, where["primary"]))
+    assert "V/V" in where["secondary"][0].get_ylabel() and "V/N" in where["primary"][0].get_ylabel()
+    assert all(ax.get_xscale() == "log" for ax in fig.axes)
+    f, S0, S1, fig = R._fig_transmissibility(d, np.zeros(d.basis.n_q))
+    assert "V/N" in fig.axes[0].get_ylabel() and "|S|" in fig.axes[1].get_ylabel()
+    # the design file's units win; a unit nobody knows leaves a generic label
+    du = D.load_design("strut", {"plant.output_unit": "mV"})
+    assert R._units(du) == {"u": "V", "y": "mV", "src": "N"}
+    assert "mV/V" in R._fig_bode(du).axes[0].get_ylabel()
+    du.plant.name = "other"
+    mag = R._fig_bode(du).axes[1].get_ylabel()
+    assert mag == "|P| (dB)" and R._units(du) == {"u": None, "y": "mV", "src": None}

@@ -1,4 +1,6 @@
 """Simulation metrics: definitions checked on signals with known answers, and the scenarios."""
+import copy
+
 import numpy as np
 import pytest
 
@@ -25,6 +27,23 @@ def test_metrics_on_known_signals():
     assert abs(m["attenuation_db"] - 20 * np.log10(s_on / s_off)) < 1e-9
 
 
+def test_close_tones_are_each_measured_at_their_own_frequency():
+    # 60 and 65 Hz over a 4 s window at 800 Hz (the GIPSA rate): a ~1 Hz PSD reads both tones
+    # in one bin region; the joint fit must tell them apart, each to well under 1 dB.
+    fs, n = 800.0, 4800
+    k = np.arange(n) / fs
+    rng = np.random.default_rng(3)
+    noise = 0.001 * rng.standard_normal(n)
+    off = 0.1 * np.sin(2 * np.pi * 60 * k + 0.3) + 0.1 * np.sin(2 * np.pi * 65 * k + 1.1) + noise
+    on = 0.01 * np.sin(2 * np.pi * 60 * k + 2.0) + 0.0001 * np.sin(2 * np.pi * 65 * k) + noise
+    a = S.tone_amplitudes(off[1600:], fs, [60.0, 65.0])
+    assert np.all(np.abs(a - 0.1) < 0.001)
+    m = S.metrics(_fake_run(on, off, [60.0, 65.0], fs=fs))["segments"][0]
+    assert abs(m["tone_suppression_db"]["60"] - 20.0) < 0.3
+    assert 55.0 < m["tone_suppression_db"]["65"] < 61.0  # 60 dB, the noise floor lies beyond 60
+    assert m["min_tone_suppression_db"] == m["tone_suppression_db"]["60"]
+
+
 def test_response_time_definition():
     fs, n = 2000.0, 12000
     k = np.arange(n)
@@ -38,13 +57,16 @@ def test_response_time_definition():
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
-def test_float32_and_float64_agree_within_1_db_and_meet_the_acceptance_figures(strut, name):
-    """Issue 2's acceptance on the default strut design (noise std 0.002 = 2.5 % of the
+def test_float32_and_float64_agree_within_1_db_and_meet_the_acceptance_figures(strut, name, figure_source):
+    """The acceptance on the default strut design (noise std 0.002 = 2.5 % of the
     disturbance's sigma): case one <= -25 dB, each case-two segment <= -22 dB, every tone
-    down by >= 40 dB, nothing amplified by more than 6 dB, <= 0.15 s after each change."""
+    down by >= 40 dB, nothing amplified by more than 6 dB, <= 0.15 s after each change.
+    float32 is `ykgen simulate strut`'s run, the one the docs quote."""
     sc = S.scenario(strut, name)
     assert sc.noise_std >= 0.02 * 0.08
-    m32 = S.run(strut, sc, "float32").metrics
+    _, doc = figure_source("sim-strut")
+    assert strut.precision == doc["precision"] == "float32"
+    m32 = next(m for m in doc["scenarios"] if m["scenario"] == name)
     m64 = S.run(strut, sc, "float64").metrics
     for m in (m32, m64):
         for i, seg in enumerate(m["segments"]):
@@ -54,8 +76,13 @@ def test_float32_and_float64_agree_within_1_db_and_meet_the_acceptance_figures(s
             if i > 0:
                 assert seg["response_time_s"] <= 0.15, seg
     for a, b in zip(m32["segments"], m64["segments"]):
-        for key in ("attenuation_db", "max_amplification_db", "min_tone_suppression_db"):
+        for key in ("attenuation_db", "max_amplification_db"):
             assert abs(a[key] - b[key]) <= 1.0, (key, a[key], b[key])
+        # a tone suppressed beyond 60 dB reads at the fit's noise floor (tens of microvolts
+        # here), where a dB is not a difference between the precisions
+        for t in a["tone_suppression_db"]:
+            x, y = a["tone_suppression_db"][t], b["tone_suppression_db"][t]
+            assert abs(x - y) <= 1.0 or min(x, y) > 60.0, (t, x, y)
 
 
 def test_scenarios_are_the_papers(strut):
@@ -83,3 +110,22 @@ def test_filter_ss_equals_state_space_simulation():
             y[k] = P.C @ x
             x = P.A @ x + P.B * u[k]
         np.testing.assert_allclose(S.filter_ss(P, u), y, rtol=1e-7, atol=1e-9 * np.max(np.abs(y)))
+
+
+def test_run_many_gives_each_run_the_bits_of_its_own_run(strut):
+    """Several scenarios stepped together (one BatchRegulator) against each run alone: every
+    residual, command and theta the same bits, so the same metrics. Different seeds, a
+    shifted plant, a sensor fault and an ADC make the runs differ from one another."""
+    base = S.shortened(S.scenario(strut, "case1"), 1.0)
+    scs = [copy.copy(base) for _ in range(4)]
+    scs[1].seed = 7
+    scs[2].plant_frequency_scale = 1.05
+    scs[3].faults = [S.Fault("nan", 0.3, 0.05)]
+    scs[3].adc_bits = 12
+    alone = [S.run(strut, sc) for sc in scs]
+    together = S.run_many(strut, scs)
+    for a, b in zip(alone, together):
+        for f in ("e", "e_off", "u", "theta"):
+            assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
+        assert a.metrics == b.metrics
+    assert not np.array_equal(alone[0].e, alone[1].e) and not np.array_equal(alone[0].e, alone[2].e)

@@ -41,6 +41,20 @@ def test_gipsa_meets_the_specification_on_tone_sets_it_was_not_tuned_on():
     assert not failures
 
 
+def test_the_tolerance_tested_is_the_one_the_pages_state():
+    import re
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    page = (root / "docs" / "report.md").read_text()
+    f = re.search(r"modal frequencies .*?\*\*x([\d.]+) to x([\d.]+)\*\*", page, re.S)
+    d = re.search(r"modal dampings: \*\*x([\d.]+) to x([\d.]+)\*\*", page)
+    stated = [(float(f[1]), 1.0), (float(f[2]), 1.0), (1.0, float(d[1])), (1.0, float(d[2]))]
+    assert stated == PERTURBED
+    readme = " ".join((root / "README.md").read_text().split())
+    assert (f"frequencies scaled by x{f[1]} to x{f[2]} and the modal dampings by x{d[1]} to x{d[2]}"
+            in readme)
+
+
 def test_gipsa_stays_stable_within_the_stated_model_tolerance():
     jobs = [(s, 6.0, fs, ds) for s in ROBUST_SEQUENCES for fs, ds in PERTURBED]
     for (segments, _, fs, ds), (metrics, stability) in zip(jobs, _map(jobs)):

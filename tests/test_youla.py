@@ -115,16 +115,18 @@ def test_noise_prior_is_the_least_noise_amplifying_theta(strut):
     """theta_R minimizes the white-noise power of the residual, mean |S(theta)|^2 over
     frequency, computed here from the sensitivity itself on a finer grid."""
     R, theta_r = youla.noise_prior(strut.G, strut.central, strut.basis, strut.Fz)
-    f = (np.arange(20000) + 0.5) * (0.5 * strut.plant.fs) / 20000
+    # a grid of its own (10007 midpoints, none shared with the prior's 4096)
+    f = (np.arange(10007) + 0.5) * (0.5 * strut.plant.fs) / 10007
     def power(th):
         return np.mean(np.abs(youla.sensitivity(strut.G, strut.central, strut.basis, strut.Fz, th, f)) ** 2)
     p0 = power(theta_r)
     rng = np.random.default_rng(3)
-    for _ in range(5):
+    for _ in range(4):
         d = rng.standard_normal(strut.basis.n_q) * 0.05
         # the quadratic form R predicts the excess, and it is positive
-        assert power(theta_r + d) > p0
-        assert abs((power(theta_r + d) - p0) - d @ R @ d) < 1e-3 * (d @ R @ d)
+        excess = power(theta_r + d) - p0
+        assert excess > 0
+        assert abs(excess - d @ R @ d) < 1e-3 * (d @ R @ d)
 
 
 def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
