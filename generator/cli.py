@@ -53,7 +53,9 @@ def _overrides(args):
 def cmd_design(args):
     from .design import load_design
     from .report_text import design_summary
+    from .design import coefficients
     d = load_design(args.design, _overrides(args))
+    coefficients(d)   # the realizations `generate` needs: a design it would refuse is refused here
     print(design_summary(d))
     return 0
 

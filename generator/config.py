@@ -209,7 +209,7 @@ SCHEMA = {
         "laguerre_pole": (_num(0, 1, hi_open=True, auto=True), AUTO),
         "kautz_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
         "kautz_damping": (_num(1e-4, 1, hi_open=True), 0.3),
-        "filter_corner_hz": (_num(0, lo_open=True), 135.0),
+        "filter_corner_hz": (_num(0, lo_open=True, auto=True), AUTO),
         "filter_order": (_num(1, 4, integer=True), 4),
         "tones_hz": (_numlist(1, positive=True, distinct=True), None),
     },

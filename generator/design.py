@@ -13,7 +13,7 @@ from . import models
 from . import plant as plantmod
 from . import youla
 from .errors import YkgenError, did_you_mean
-from .realization import modal_form
+from .realization import DENSE_REMEDY, modal_form, modal_form_blocks
 
 EXAMPLES = {
     "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
@@ -46,6 +46,7 @@ class Design:
     reg_targets: np.ndarray = None
     reg_period: int = 0            # one fictitious measurement every reg_period updates; 0 = none
     vf: dict = None                # variable forgetting (docs/design.md); None = constant lambda
+    filter_corner_hz: float = 0.0  # F(z)'s corner, "auto" resolved
 
     @property
     def G(self):
@@ -108,10 +109,14 @@ def from_model(secondary, primary=None, overrides=None, name="user"):
             and all(ch.isascii() and (ch.isalnum() or ch in " _.,+-") for ch in name)):
         # the plant's name is printed into the generated files' comments
         raise YkgenError(f"the plant name {str(name)[:40]!r} must be 1 to 64 letters, digits, spaces or _ . , + -")
-    sec = secondary if isinstance(secondary, plantmod.StateSpace) else models.from_control(secondary, "secondary path")
+    if isinstance(secondary, plantmod.StateSpace):
+        sec = plantmod.check_model(secondary, "secondary path")
+    else:
+        sec = models.from_control(secondary, "secondary path")
     pri = None
     if primary is not None:
-        pri = primary if isinstance(primary, plantmod.StateSpace) else models.from_control(primary, "primary path")
+        pri = (plantmod.check_model(primary, "primary path") if isinstance(primary, plantmod.StateSpace)
+               else models.from_control(primary, "primary path"))
         models.check_same_rate(sec, pri, "the secondary path", "the primary path")
     raw = cfgmod.apply_overrides({"plant": {"example": "strut"}}, overrides)  # placeholder source
     cfg = cfgmod.validate(raw, "design from a model")
@@ -120,6 +125,8 @@ def from_model(secondary, primary=None, overrides=None, name="user"):
 
 def build(cfg, base=".", file=None, plant=None):
     pl = plant if plant is not None else _plant(cfg, base, file)
+    # the design works in well-conditioned coordinates, whatever the user's model came in
+    pl = plantmod.Plant(pl.name, plantmod.conditioned(pl.secondary), pl.primary, pl.notes)
     c, y, a = cfg["central"], cfg["youla"], cfg["adaptation"]
     _check_rates(cfg, pl, file)
     fref = None if c["reference_frequency_hz"] == cfgmod.AUTO else c["reference_frequency_hz"]
@@ -149,7 +156,11 @@ def build(cfg, base=".", file=None, plant=None):
                                  f"frequency {0.5 * pl.fs:g} Hz", file, "youla.kautz_frequency_hz")
             kb, kc = youla.kautz_parameters(fk, y["kautz_damping"], pl.dt)
         basis = youla.Basis(y["basis"], y["n_q"], y["spacing"], pole, kb, kc, fk)
-        Fz = youla.lowpass(y["filter_corner_hz"], pl.dt, y["filter_order"])
+        corner = y["filter_corner_hz"]
+        if corner == cfgmod.AUTO:
+            # above the highest tone, where the basis interpolates, and short of Nyquist
+            corner = min(AUTO_CORNER_FACTOR * max(tones), AUTO_CORNER_MAX * pl.fs)
+        Fz = youla.lowpass(corner, pl.dt, y["filter_order"])
         th = youla.theta_star(pl.secondary, cen, basis, Fz, tones)
     except YkgenError as e:
         raise e.located(file, "youla")
@@ -198,12 +209,18 @@ def build(cfg, base=".", file=None, plant=None):
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
-                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf)
+                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf, float(corner))
 
 
 #: The lowest frequency a design key may name, as a fraction of the sample rate: below it the
 #: poles it places are within 1e-4 of z = 1 and the design's matrices are singular in float64.
 MIN_FREQUENCY_FRACTION = 1e-5
+
+
+#: youla.filter_corner_hz = "auto": this factor above the highest design tone (the strut's
+#: 105 Hz tone and 135 Hz corner), at most this fraction of the sampling rate.
+AUTO_CORNER_FACTOR = 1.3
+AUTO_CORNER_MAX = 0.4
 
 
 def _check_rates(cfg, pl, file):
@@ -235,11 +252,15 @@ def default_tones(pl):
     return [35.0, 70.0, 105.0] if pl.fs > 1500 else [60.0, 75.0, 90.0]
 
 
-def _linear(A, inputs, outputs, kind):
-    """Coefficients of one linear part in the chosen realization: (dict, inputs', outputs')."""
+def _linear(A, inputs, outputs, kind, what, remedy=DENSE_REMEDY, blocks=None):
+    """Coefficients of one linear part in the chosen realization: (dict, inputs', outputs').
+    ``blocks``: the sizes of A's diagonal blocks, when it is block diagonal."""
     if kind == "dense":
         return {"kind": "dense", "A": A}, list(inputs), list(outputs)
-    m = modal_form(A, inputs)
+    if blocks:
+        m = modal_form_blocks(A, inputs, blocks, what=what, remedy=remedy)
+    else:
+        m = modal_form(A, inputs, what=what, remedy=remedy)
     c = {"kind": "modal", "pair_re": m.pair_re, "pair_im": m.pair_im, "real": m.real_diag,
          "dense": m.dense_block, "n_pairs": m.n_pairs, "n_real": m.n_real, "n_dense": m.n_dense}
     return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]
@@ -268,11 +289,13 @@ def coefficients(d, realization=None):
     """The float64 coefficient set of the step (the serialized design's core)."""
     kind = realization or d.realization
     cen = d.central
-    obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind)
-    t12, (tB,), (tC,) = _linear(d.A_cl, [d.G.B], [d.G.C], kind)
+    obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind, "the observer",
+                                      blocks=[cen.n_plant, cen.N - cen.n_plant])
+    t12, (tB,), (tC,) = _linear(d.A_cl, [d.G.B], [d.G.C], kind, "the T12 filter (the plant under the state feedback)")
     # F(z) is always modal: its canonical form spans 1e-15 .. 1e11, useless in float32, and
     # at order <= 4 the dense comparison has nothing to show there.
-    fz, (fB,), (fC,) = _linear(d.Fz.A, [d.Fz.B], [d.Fz.C], "modal")
+    fz, (fB,), (fC,) = _linear(d.Fz.A, [d.Fz.B], [d.Fz.C], "modal", "F(z)",
+                               "choose another youla.filter_corner_hz or youla.filter_order")
     b = d.basis
     basis = {"kind": b.kind, "n_q": b.n_q, "spacing": b.spacing, "pole": b.pole,
              "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2),

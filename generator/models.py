@@ -14,6 +14,7 @@ import numpy as np
 
 from .config import MAX_RATE_HZ
 from .errors import YkgenError
+from . import plant
 from .plant import from_ss, from_tf
 
 
@@ -30,6 +31,9 @@ def from_control(sys, what="model", delay=False):
     if dt is None:
         raise YkgenError(f"{what}: the model has an unspecified sampling period (dt=True); give a number")
     s = control.ss(sys)
+    if isinstance(sys, control.TransferFunction):
+        with plant.polynomial_hint(s.nstates):
+            return from_ss(s.A, s.B, s.C, s.D, dt, what, delay=delay)
     return from_ss(s.A, s.B, s.C, s.D, dt, what, delay=delay)
 
 

@@ -20,6 +20,48 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 
+#: The eigendecomposition's responses are accepted when they match direct solves at a few
+#: check points to this relative error (of the largest response); otherwise every point is
+#: solved directly.
+RESPONSE_RTOL = 1e-9
+
+
+def frequency_response(A, B, C, z):
+    """C (zI - A)^-1 B at the points z: array (len(z), p, m), for B (n, m) and C (p, n).
+
+    One eigendecomposition A = V diag(lam) V^-1 gives every point for O(n p m) work: with
+    W = V^-1 B and Cv = C V, the response is Cv diag(1 / (z - lam)) W. That is as accurate as
+    a dense solve per point when V is well conditioned, which the modes of a structure
+    usually are; a few points are also solved directly, and if they disagree (nearly
+    repeated poles, a defective A) every point is solved directly instead (n^3 a point)."""
+    A = np.asarray(A, float)
+    B, C = np.asarray(B, float), np.asarray(C, float)
+    z = np.atleast_1d(np.asarray(z, complex))
+    n = A.shape[0]
+    eye = np.eye(n)
+
+    def direct(zs):
+        return np.array([C @ np.linalg.solve(zi * eye - A, B) for zi in zs]).reshape(len(zs), C.shape[0], B.shape[1])
+
+    if n == 0:
+        return np.zeros((len(z), C.shape[0], B.shape[1]), complex)
+    try:
+        lam, V = np.linalg.eig(A)
+        W = np.linalg.solve(V, B)
+    except np.linalg.LinAlgError:
+        return direct(z)
+    Cv = C @ V
+    out = np.einsum("pn,fn,nm->fpm", Cv, 1.0 / (z[:, None] - lam[None, :]), W)
+    if not np.all(np.isfinite(out)):
+        return direct(z)
+    idx = np.unique(np.linspace(0, len(z) - 1, min(len(z), 7)).round().astype(int))
+    ref = direct(z[idx])
+    scale = max(float(np.max(np.abs(ref))), 1e-300)
+    if np.max(np.abs(out[idx] - ref)) > RESPONSE_RTOL * scale:
+        return direct(z)
+    return out
+
+
 @dataclass
 class StateSpace:
     """A discrete SISO system x(k+1) = A x + B u, y = C x (no feedthrough)."""
@@ -36,8 +78,7 @@ class StateSpace:
     def freqresp(self, f_hz):
         """Complex frequency response at the frequencies f_hz (float64 analysis path)."""
         z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * self.dt)
-        eye = np.eye(self.n)
-        return np.array([self.C @ np.linalg.solve(zi * eye - self.A, self.B) for zi in z])
+        return frequency_response(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), z)[:, 0, 0]
 
     def poles(self):
         return np.linalg.eigvals(self.A)
@@ -45,6 +86,32 @@ class StateSpace:
     def to_control(self):
         import control
         return control.ss(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), 0.0, self.dt)
+
+
+def conditioned(ss):
+    """The same system in coordinates where the design's Riccati equations and realizations are
+    well conditioned, whatever coordinates the user's model came in (a transfer function's
+    companion form, a state space with |B| ~ 1e-4 and |C| ~ 1e5, a far-from-normal A): its real
+    modal form (realization.modal_form), each mode then scaled so that its input and output
+    vectors have the same norm. A model whose modes cannot be separated reliably (nearly
+    repeated poles) keeps its own coordinates, only balanced by a diagonal similarity
+    (scipy's matrix_balance, LAPACK gebal). The transfer function is unchanged up to rounding."""
+    import scipy.linalg
+    from .realization import modal_form
+    try:
+        m = modal_form(ss.A, [ss.B])
+    except YkgenError:
+        _, T = scipy.linalg.matrix_balance(ss.A)
+        Tinv = np.linalg.inv(T)
+        return StateSpace(Tinv @ ss.A @ T, Tinv @ ss.B, ss.C @ T, ss.dt)
+    b, c = m.to_modal(ss.B), m.from_modal(ss.C)
+    blocks = m.blocks()
+    s = np.ones(m.n)
+    for sl in blocks:
+        nb, nc = np.linalg.norm(b[sl]), np.linalg.norm(c[sl])
+        if nb > 0 and nc > 0:
+            s[sl] = np.sqrt(nb / nc)
+    return StateSpace(m.A.copy(), b / s, c * s, ss.dt)
 
 
 @dataclass
@@ -161,7 +228,29 @@ def from_tf(num, den, dt, what="model", file=None, delay=False):
         A, B, C, D = scipy.signal.tf2ss(num, den)
     if A.shape[0] == 0:
         raise YkgenError(f"{what}: the transfer function has no dynamics (a pure gain)", file)
-    return from_ss(A, B, C, D, dt, what, file, delay)
+    with polynomial_hint(A.shape[0]):
+        return from_ss(A, B, C, D, dt, what, file, delay)
+
+
+class polynomial_hint:
+    """A model given by polynomial coefficients whose poles come out unstable: say why that
+    may not be the structure's fault. The roots of a high-order polynomial with lightly damped
+    poles near z = 1 move by many orders of magnitude more than its coefficients' rounding."""
+
+    def __init__(self, order):
+        self.order = order
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if isinstance(err, YkgenError) and "outside the unit circle" in str(err) and self.order > 8:
+            raise YkgenError(
+                f"{err.problem}. This model came as a transfer function of order {self.order}: its "
+                "polynomial's roots are far more sensitive than its coefficients' last digit, so "
+                "the coefficients may describe an unstable system although the structure is "
+                "stable; give it as a state space (A, B, C) instead", err.file, err.key) from None
+        return False
 
 
 # ----------------------------------------------------------------------------------------
@@ -349,3 +438,63 @@ def random_stable(n, seed, dt=1 / 2000):
     T = rng.standard_normal((n, n)) + 3 * np.eye(n)
     A = T @ A @ np.linalg.inv(T)
     return StateSpace(A, rng.standard_normal(n), rng.standard_normal(n) / n, dt)
+
+
+def random_family(seed):
+    """One member of the documented random-plant family (docs/plant.md, "Random plants"):
+    stable and lightly damped, of order 4 to 40, sampled at 1 to 10 kHz, with 1 to 3 tones
+    inside its bandwidth. Returns (plant as a python-control TransferFunction, the same plant
+    as a badly scaled state space (StateSpace: every entry of B of magnitude 1e-4, C with
+    the gain, often 1e5 and more, A far from normal), tones in Hz, fs).
+
+    The plant is a sum of modes k_i w_i^2 / (s^2 + 2 z_i w_i s + w_i^2) (one real pole when
+    the order is odd) with natural frequencies log-uniform between fs/400 and 0.35 fs, dampings
+    0.005 to 0.05 (at least 3 % apart) and gains of either sign, through a zero-order hold. The tones lie between the
+    lowest mode and 0.3 fs where the gain is at least a tenth of its median over that band,
+    at least 5 % apart from each other and from every mode."""
+    import control
+    rng = np.random.default_rng(seed)
+    order = int(rng.integers(4, 41))
+    fs = float(rng.choice([1000.0, 2000.0, 4000.0, 8000.0, 10000.0]))
+    n_modes = order // 2
+    while True:   # modes at least 3 % apart: nearly repeated ones have no modal realization
+        f_modes = np.sort(np.exp(rng.uniform(np.log(fs / 400), np.log(0.35 * fs), n_modes)))
+        if n_modes < 2 or np.min(f_modes[1:] / f_modes[:-1]) > 1.03:
+            break
+    num, den = np.zeros(1), np.ones(1)
+    for f in f_modes:
+        w, z, k = 2 * np.pi * f, rng.uniform(0.005, 0.05), rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-1, 0.5)
+        n_i, d_i = np.array([k * w * w]), np.array([1.0, 2 * z * w, w * w])
+        num = np.polyadd(np.polymul(num, d_i), np.polymul(n_i, den))
+        den = np.polymul(den, d_i)
+    if order % 2:
+        a = 2 * np.pi * f_modes[0] * rng.uniform(0.2, 2.0)
+        num = np.polyadd(np.polymul(num, [1.0, a]), np.polymul([rng.uniform(0.3, 1.0) * a], den))
+        den = np.polymul(den, [1.0, a])
+    sysc = control.ss(control.tf(num, den))
+    sysd = control.c2d(sysc, 1.0 / fs, "zoh")
+    tf = control.tf(sysd)
+    A, B, C = np.asarray(sysd.A), np.asarray(sysd.B).ravel(), np.asarray(sysd.C).ravel()
+    # badly scaled: a far-from-normal similarity (condition number 1e3), then the scaling below
+    Q1, _ = np.linalg.qr(rng.standard_normal((order, order)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((order, order)))
+    T = Q1 @ np.diag(np.geomspace(1.0, 1e3, order)) @ Q2
+    Tinv = np.linalg.inv(T)
+    A2, B2, C2 = Tinv @ A @ T, Tinv @ B, C @ T
+    # every entry of B of magnitude 1e-4 (a diagonal state scaling), C then carries the gain
+    sc = np.maximum(np.abs(B2), 1e-12 * np.max(np.abs(B2))) / 1e-4
+    ss = StateSpace(A2 * sc[None, :] / sc[:, None], B2 / sc, C2 * sc, 1.0 / fs)
+    lo, hi = 1.05 * f_modes[0], 0.3 * fs
+    grid = np.geomspace(lo, hi, 2000)
+    g = np.abs(StateSpace(A, B, C, 1.0 / fs).freqresp(grid))
+    ok = (g >= 0.1 * np.median(g))
+    for f in f_modes:
+        ok &= np.abs(grid / f - 1) > 0.05
+    cand = grid[ok]
+    tones = []
+    for _ in range(int(rng.integers(1, 4))):
+        free = [f for f in cand if all(abs(f / t - 1) > 0.05 for t in tones)]
+        if not free:
+            break
+        tones.append(float(np.round(rng.choice(free), 1)))
+    return tf, ss, sorted(tones), fs

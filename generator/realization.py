@@ -51,6 +51,15 @@ class Modal:
         k = 2 * self.n_pairs + self.n_real
         return self.A[k:, k:].copy()
 
+    def blocks(self):
+        """The slices of the modes: each pair, each real pole, then the dense block."""
+        out = [slice(2 * i, 2 * i + 2) for i in range(self.n_pairs)]
+        k = 2 * self.n_pairs
+        out += [slice(k + i, k + i + 1) for i in range(self.n_real)]
+        if self.n_dense:
+            out.append(slice(k + self.n_real, self.n))
+        return out
+
     def to_modal(self, b):
         """Input vector (column) in modal coordinates: T^-1 b."""
         return self.Tinv @ np.asarray(b, float)
@@ -60,12 +69,83 @@ class Modal:
         return np.asarray(c, float) @ self.T
 
 
-def modal_form(A, inputs, zero_tol=1e-3):
-    """Real modal form of A. ``inputs`` are the vectors entering the state (B, L, ...): each
-    mode's coordinates are scaled so that the largest of its input entries is 1, which keeps
-    float32 rounding even across modes of very different gains."""
+DENSE_REMEDY = 'set realization.kind = "dense" in the design file'
+
+
+def _equilibrated_cond(V, sweeps=8):
+    """The condition number of V once its rows and columns are scaled to comparable norms
+    (Ruiz's equilibration): what is left is the basis's real ill-conditioning, not the lengths
+    its coordinates happen to have (a companion form's rows span many decades)."""
+    V = np.array(V, float)
+    for _ in range(sweeps):
+        r = np.sqrt(np.max(np.abs(V), axis=1))
+        c = np.sqrt(np.max(np.abs(V), axis=0))
+        r[r == 0] = 1.0
+        c[c == 0] = 1.0
+        V = V / r[:, None] / c[None, :]
+    return float(np.linalg.cond(V))
+
+
+def _diagonal_blocks(A):
+    """The sizes of A's contiguous diagonal blocks (a matrix already in modal form has one per
+    mode): the cuts k where A[:k, k:] and A[k:, :k] are zero."""
+    n = A.shape[0]
+    nz = A != 0
+    # the last column of row i's and column i's reach: a cut after k needs no entry crossing it
+    reach = np.zeros(n, int)
+    for i in range(n):
+        cols = np.nonzero(nz[i] | nz[:, i])[0]
+        reach[i] = cols.max() if len(cols) else i
+    sizes, start, far = [], 0, 0
+    for i in range(n):
+        far = max(far, reach[i], i)
+        if far == i:
+            sizes.append(i + 1 - start)
+            start = i + 1
+    return sizes
+
+
+def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY):
+    """The modal form of a block-diagonal A (blocks of ``sizes``), one block at a time and then
+    put in modal_form's order (pairs, reals, the dense block). Poles shared between blocks
+    (the observer's plant modes and its reference model, both at the structure's resonance)
+    make one eigenvector basis of the whole ill-conditioned; the blocks' own are not."""
     A = np.asarray(A, float)
     n = A.shape[0]
+    edges = np.cumsum([0] + list(sizes))
+    off = A.copy()
+    for a, b in zip(edges[:-1], edges[1:]):
+        off[a:b, a:b] = 0.0
+    if edges[-1] != n or np.any(off):
+        return modal_form(A, inputs, what=what, remedy=remedy)
+    parts = [modal_form(A[a:b, a:b], [np.asarray(v, float)[a:b] for v in inputs], what=what, remedy=remedy)
+             for a, b in zip(edges[:-1], edges[1:])]
+    if sum(p.n_dense > 0 for p in parts) > 1:
+        return modal_form(A, inputs, what=what, remedy=remedy)
+    # the order: every part's pairs, then every part's reals, then the dense block
+    order = []
+    for kind in ("pairs", "reals", "dense"):
+        for a, p in zip(edges[:-1], parts):
+            k2, kr = 2 * p.n_pairs, 2 * p.n_pairs + p.n_real
+            rng = {"pairs": range(0, k2), "reals": range(k2, kr), "dense": range(kr, p.n)}[kind]
+            order += [a + i for i in rng]
+    T = scipy.linalg.block_diag(*[p.T for p in parts])[:, order]
+    Tinv = scipy.linalg.block_diag(*[p.Tinv for p in parts])[order, :]
+    Am = scipy.linalg.block_diag(*[p.A for p in parts])[np.ix_(order, order)]
+    return Modal(Am, T, Tinv, sum(p.n_pairs for p in parts), sum(p.n_real for p in parts),
+                 sum(p.n_dense for p in parts))
+
+
+def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY):
+    """Real modal form of A. ``inputs`` are the vectors entering the state (B, L, ...): each
+    mode's coordinates are scaled so that the largest of its input entries is 1, which keeps
+    float32 rounding even across modes of very different gains. ``what`` and ``remedy`` name
+    the part and the way out in the error a failure raises."""
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    sizes = _diagonal_blocks(A)
+    if len(sizes) > 1:
+        return modal_form_blocks(A, inputs, sizes, what=what, remedy=remedy)
     # 1. Split off the cluster of eigenvalues at the origin with an ordered real Schur form and
     #    a Sylvester equation (block diagonalization).
     scale_a = max(1.0, np.max(np.abs(np.linalg.eigvals(A))))
@@ -106,12 +186,12 @@ def modal_form(A, inputs, zero_tol=1e-3):
         cols += [np.real(v), np.imag(v)]
     cols += [v for _, v in reals]
     Vr = np.column_stack(cols) if cols else np.zeros((m, 0))
-    cond = np.linalg.cond(Vr) if m else 1.0
+    cond = _equilibrated_cond(Vr) if m else 1.0
     if not np.isfinite(cond) or cond > 1e10:
         raise YkgenError(
-            f"modal realization: the eigenvector matrix is ill-conditioned (condition number "
-            f"{cond:.3g}): the model has repeated or nearly repeated poles. Set "
-            "realization = \"dense\" in [design]")
+            f"modal realization of {what}: its poles are repeated or nearly repeated (the "
+            f"eigenvector matrix has condition number {cond:.3g} after diagonal scaling), so "
+            f"its modes cannot be separated in float arithmetic; {remedy}")
     Tm = np.zeros((n, n))
     Tm[:m, :m] = Vr
     if n_dense:
@@ -146,6 +226,6 @@ def modal_form(A, inputs, zero_tol=1e-3):
         Am[k:, k:] = (Tinv @ A @ T)[k:, k:]
     err = np.max(np.abs(T @ Am @ Tinv - A)) / max(1.0, np.max(np.abs(A)))
     if err > 1e-7:
-        raise YkgenError(f"modal realization: reconstruction error {err:.3g} is too large; "
-                         "set realization = \"dense\" in [design]")
+        raise YkgenError(f"modal realization of {what}: its reconstruction error {err:.3g} is too large; "
+                         f"{remedy}")
     return Modal(Am, T, Tinv, len(pairs), len(reals), n_dense)

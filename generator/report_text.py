@@ -22,7 +22,7 @@ def design_summary(d):
     b = d.basis
     extra = {"spaced_delay": f", spacing {b.spacing}", "laguerre": f", pole {b.pole:.4f}",
              "kautz": f", pole pair at {b.kautz_hz:.1f} Hz, damping {d.config['youla']['kautz_damping']:g}"}.get(b.kind, "")
-    lines.append(f"Q basis {b.kind}, n_q = {b.n_q}{extra}; F(z) corner {d.config['youla']['filter_corner_hz']:g} Hz")
+    lines.append(f"Q basis {b.kind}, n_q = {b.n_q}{extra}; F(z) corner {d.filter_corner_hz:g} Hz")
     reg = (f"; noise prior: one fictitious measurement every {d.reg_period} updates" if d.reg_period
            else "; no noise prior")
     lines.append(f"RLS: lambda {d.forgetting}, P(0) = {d.p0:g} I, D bound {d.d_max:g}{reg}")

@@ -223,11 +223,7 @@ def filter_ss(ss, u):
     from .realization import modal_form
     m = modal_form(ss.A, [ss.B])
     b, c = m.to_modal(ss.B), m.from_modal(ss.C)
-    blocks = [slice(2 * i, 2 * i + 2) for i in range(m.n_pairs)]
-    k = 2 * m.n_pairs
-    blocks += [slice(k + i, k + i + 1) for i in range(m.n_real)]
-    if m.n_dense:
-        blocks.append(slice(k + m.n_real, m.n))
+    blocks = m.blocks()
     y = np.zeros(len(u))
     for sl in blocks:
         num, den = scipy.signal.ss2tf(m.A[sl, sl], b[sl].reshape(-1, 1), c[sl].reshape(1, -1), [[0.0]])

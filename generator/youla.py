@@ -12,7 +12,7 @@ import numpy as np
 import scipy.signal
 
 from .errors import YkgenError
-from .plant import StateSpace
+from .plant import RESPONSE_RTOL, StateSpace
 
 BASES = ("delay", "spaced_delay", "laguerre", "kautz")
 
@@ -126,11 +126,53 @@ def t_blocks(G, central, f_hz):
     """T11, T12, T21, T22 at the frequencies f_hz (complex arrays)."""
     A, B, C, D = interconnection(G, central)
     z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * G.dt)
-    out = np.zeros((len(z), 2, 2), complex)
-    eye = np.eye(A.shape[0])
-    for i, zi in enumerate(z):
-        out[i] = C @ np.linalg.solve(zi * eye - A, B) + D
+    out = _interconnection_response(G, central, A, B, C, z) + D
     return out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1]
+
+
+def _interconnection_response(G, central, A, B, C, z):
+    """C (zI - A)^-1 B of the interconnection at the points z, by the separation principle.
+
+    In the coordinates (x, x^ - [x; 0]) the interconnection is block upper triangular,
+    [[A + B F_x, B F], [0, A~ - L_p C~]]: the plant under the state feedback and the observer's
+    error. Their poles can coincide (a prescribed degree of stability puts both sets on one
+    circle), which makes one eigendecomposition of the whole useless, but each block's own is
+    well conditioned; the resolvent of a block-triangular matrix needs only those two. Each
+    block's response is O(n^2) a point instead of a dense solve of order n + N. The full
+    interconnection is still solved directly at a few points, and if the fast path disagrees
+    there every point is solved directly."""
+    n, N = G.n, central.N
+    E = np.zeros((N, n))
+    E[:n, :n] = np.eye(n)
+    P = np.eye(n + N)
+    P[n:, :n] = -E
+    Pinv = np.eye(n + N)
+    Pinv[n:, :n] = E
+    At, Bt, Ct = P @ A @ Pinv, P @ B, C @ Pinv
+    A11, A12, A22 = At[:n, :n], At[:n, n:], At[n:, n:]
+    eye = np.eye(n + N)
+
+    def direct(zs):
+        return np.array([C @ np.linalg.solve(zi * eye - A, B) for zi in zs])
+
+    try:
+        l1, V1 = np.linalg.eig(A11)
+        l2, V2 = np.linalg.eig(A22)
+        b1, b2 = np.linalg.solve(V1, Bt[:n]), np.linalg.solve(V2, Bt[n:])
+        M = np.linalg.solve(V1, A12 @ V2)
+    except np.linalg.LinAlgError:
+        return direct(z)
+    c1, c2 = Ct[:, :n] @ V1, Ct[:, n:] @ V2
+    d1 = 1.0 / (z[:, None] - l1[None, :])
+    d2 = 1.0 / (z[:, None] - l2[None, :])
+    out = (np.einsum("pn,fn,nm->fpm", c1, d1, b1) + np.einsum("pk,fk,km->fpm", c2, d2, b2)
+           + np.einsum("pn,fn,nk,fk,km->fpm", c1, d1, M, d2, b2, optimize=True))
+    idx = np.unique(np.linspace(0, len(z) - 1, min(len(z), 7)).round().astype(int))
+    ref = direct(z[idx])
+    scale = max(float(np.max(np.abs(ref))), 1e-300)
+    if not np.all(np.isfinite(out)) or np.max(np.abs(out[idx] - ref)) > RESPONSE_RTOL * scale:
+        return direct(z)
+    return out
 
 
 def theta_star(G, central, basis, Fz, tones_hz):

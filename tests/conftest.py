@@ -69,7 +69,7 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_json_never_overwrites", "test_each_check_catches", "test_the_largest_accepted_limits",
               "test_scenario_fault_and_model_numbers", "test_every_numeric_key_at_its_extremes",
               "test_report_keeps_a_file", "test_related_names_and_every_c_header",
-              "test_misra_rules_reported", "test_quoted_figures")
+              "test_misra_rules_reported", "test_quoted_figures", "test_random_plants_in_bad")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -15,9 +15,13 @@ ALL = list(targets.PROFILES)
 
 @pytest.mark.parametrize("target", ALL)
 @pytest.mark.parametrize("spec", ["strut", "gipsa"])
-def test_bit_exact_on_every_target(spec, target):
-    d = D.load_design(spec)
-    r = sizing.size_target(d, target, 168e6, seconds=0.05)
+def test_bit_exact_on_every_target(spec, target, figure_source):
+    if spec == "strut":
+        # `ykgen size strut` on every target, the run docs/sizing.md quotes
+        _, doc = figure_source("size-strut")
+        r = next(t for t in doc["targets"] if t["target"] == target)
+    else:
+        r = sizing.size_target(D.load_design(spec), target, 168e6, seconds=0.05)
     assert r["bit_exact"], r["mismatch"]
     assert r["values_compared"] > 1000
     if not targets.PROFILES[target].has_fpu:

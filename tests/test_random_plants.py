@@ -1,0 +1,67 @@
+"""The random-plant family (ykgen.plant.random_family, docs/plant.md): plants ykgen was not
+tuned on, in a transfer function's coordinates and in badly scaled ones, must design,
+generate, verify bit for bit and suppress their tones; benchmarks/bench_random_plants.py
+runs 200 of them and prints the rate."""
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ykgen import design as D
+from ykgen.errors import YkgenError
+from ykgen.plant import random_family
+
+_path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_random_plants.py"
+_spec = importlib.util.spec_from_file_location("bench_random_plants", _path)
+B = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(B)
+
+
+def test_the_family_is_what_its_documentation_says():
+    for seed in range(40):
+        tf, ss, tones, fs = random_family(seed)
+        assert 4 <= ss.n <= 40 and 1000 <= fs <= 10000 and 1 <= len(tones) <= 3
+        assert np.max(np.abs(np.linalg.eigvals(ss.A))) < 1.0
+        assert np.allclose(np.abs(ss.B), 1e-4, rtol=1e-12) and np.max(np.abs(ss.C)) > 1e2
+        assert all(0 < t < 0.3 * fs for t in tones)
+        # the two forms are one plant (where a polynomial can hold it: low orders)
+        if ss.n > 10:
+            continue
+        f = np.array(tones)
+        tf_resp = np.array([complex(tf(np.exp(2j * np.pi * x / fs))) for x in f])
+        assert np.allclose(ss.freqresp(f), tf_resp, rtol=1e-5)
+
+
+@pytest.mark.parametrize("seed, form", [(0, "ss"), (1, "ss"), (2, "ss"), (5, "ss"), (8, "ss"), (11, "ss"),
+                                        (11, "tf")])
+def test_random_plants_in_bad_coordinates_design_verify_and_suppress(seed, form):
+    r = B.trial(seed, form)
+    assert r["stage"] == "ok", r
+    assert r["min_tone_suppression_db"] >= B.ATTENUATION_DB
+
+
+def test_the_design_does_not_depend_on_the_models_coordinates():
+    """One plant as a transfer function (a companion form) and as the family's badly scaled,
+    far-from-normal state space: the same design, to within what the two representations'
+    rounding makes of the plant itself (theta* and the loop's sensitivity)."""
+    import control
+    tf, ss, tones, fs = random_family(11)
+    ov = {"youla.tones_hz": tones}
+    a, b = D.from_model(ss, overrides=ov), D.from_model(tf, overrides=ov)
+    g = np.geomspace(1.0, 0.45 * fs, 400)
+    tf_resp = np.array([complex(tf(np.exp(2j * np.pi * x / fs))) for x in g])
+    model_change = float(np.max(np.abs(ss.freqresp(g) - tf_resp) / np.abs(tf_resp)))
+    assert model_change < 1e-3
+    assert not np.allclose(ss.A, control.ss(tf).A)   # really other coordinates
+    assert np.max(np.abs(a.theta_star - b.theta_star)) < 1e2 * model_change * np.max(np.abs(a.theta_star))
+    from ykgen import youla
+    Sa = youla.sensitivity(a.G, a.central, a.basis, a.Fz, a.theta_star, g)
+    Sb = youla.sensitivity(b.G, b.central, b.basis, b.Fz, b.theta_star, g)
+    assert np.max(np.abs(Sa - Sb)) < 1e2 * model_change
+
+
+def test_a_high_order_transfer_function_says_why_it_is_refused():
+    tf, _, tones, _ = random_family(0)
+    with pytest.raises(YkgenError, match="transfer function of order .*state space"):
+        D.from_model(tf, overrides={"youla.tones_hz": tones})
