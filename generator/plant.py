@@ -52,6 +52,12 @@ def frequency_response(A, B, C, z):
         return direct(z)
     Cv = C @ V
     out = np.einsum("pn,fn,nm->fpm", Cv, 1.0 / (z[:, None] - lam[None, :]), W)
+    return checked_response(out, direct, z)
+
+
+def checked_response(out, direct, z):
+    """A fast frequency response ``out`` at the points z, kept only if it is finite and matches
+    ``direct`` (dense solves) at a few points to RESPONSE_RTOL; otherwise direct(z)."""
     if not np.all(np.isfinite(out)):
         return direct(z)
     idx = np.unique(np.linspace(0, len(z) - 1, min(len(z), 7)).round().astype(int))

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.signal
 
 from .errors import YkgenError
-from .plant import RESPONSE_RTOL, StateSpace
+from .plant import StateSpace, checked_response
 
 BASES = ("delay", "spaced_delay", "laguerre", "kautz")
 
@@ -167,12 +167,7 @@ def _interconnection_response(G, central, A, B, C, z):
     d2 = 1.0 / (z[:, None] - l2[None, :])
     out = (np.einsum("pn,fn,nm->fpm", c1, d1, b1) + np.einsum("pk,fk,km->fpm", c2, d2, b2)
            + np.einsum("pn,fn,nk,fk,km->fpm", c1, d1, M, d2, b2, optimize=True))
-    idx = np.unique(np.linspace(0, len(z) - 1, min(len(z), 7)).round().astype(int))
-    ref = direct(z[idx])
-    scale = max(float(np.max(np.abs(ref))), 1e-300)
-    if not np.all(np.isfinite(out)) or np.max(np.abs(out[idx] - ref)) > RESPONSE_RTOL * scale:
-        return direct(z)
-    return out
+    return checked_response(out, direct, z)
 
 
 def theta_star(G, central, basis, Fz, tones_hz):
