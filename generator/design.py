@@ -13,7 +13,7 @@ from . import models
 from . import plant as plantmod
 from . import youla
 from .errors import YkgenError, did_you_mean
-from .realization import DENSE_REMEDY, modal_form, modal_form_blocks
+from .realization import DENSE_REMEDY, modal_form
 
 EXAMPLES = {
     "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
@@ -252,15 +252,13 @@ def default_tones(pl):
     return [35.0, 70.0, 105.0] if pl.fs > 1500 else [60.0, 75.0, 90.0]
 
 
-def _linear(A, inputs, outputs, kind, what, remedy=DENSE_REMEDY, blocks=None):
-    """Coefficients of one linear part in the chosen realization: (dict, inputs', outputs').
-    ``blocks``: the sizes of A's diagonal blocks, when it is block diagonal."""
+def _linear(A, inputs, outputs, kind, what, remedy=DENSE_REMEDY):
+    """Coefficients of one linear part in the chosen realization: (dict, inputs', outputs')."""
     if kind == "dense":
         return {"kind": "dense", "A": A}, list(inputs), list(outputs)
-    if blocks:
-        m = modal_form_blocks(A, inputs, blocks, what=what, remedy=remedy)
-    else:
-        m = modal_form(A, inputs, what=what, remedy=remedy)
+    # a block-diagonal A (the observer: the plant and the reference model) is realized block
+    # by block: modal_form finds the blocks itself
+    m = modal_form(A, inputs, what=what, remedy=remedy)
     c = {"kind": "modal", "pair_re": m.pair_re, "pair_im": m.pair_im, "real": m.real_diag,
          "dense": m.dense_block, "n_pairs": m.n_pairs, "n_real": m.n_real, "n_dense": m.n_dense}
     return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]
@@ -289,8 +287,7 @@ def coefficients(d, realization=None):
     """The float64 coefficient set of the step (the serialized design's core)."""
     kind = realization or d.realization
     cen = d.central
-    obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind, "the observer",
-                                      blocks=[cen.n_plant, cen.N - cen.n_plant])
+    obs, (oB, oL), (oC, oF) = _linear(cen.Atil, [cen.Btil, cen.Lp], [cen.Ctil, cen.F], kind, "the observer")
     t12, (tB,), (tC,) = _linear(d.A_cl, [d.G.B], [d.G.C], kind, "the T12 filter (the plant under the state feedback)")
     # F(z) is always modal: its canonical form spans 1e-15 .. 1e11, useless in float32, and
     # at order <= 4 the dense comparison has nothing to show there.
