@@ -14,7 +14,7 @@ example), measured in simulation and printed as tables; asserts nothing.
    within which every tone sequence tried is stable.
 
     python benchmarks/bench_gipsa_spec.py [DESIGN] [--segment-seconds S] [--precision P]
-        [--seed N] [--set KEY=VALUE ...] [--no-robustness]
+        [--seed N] [--set KEY=VALUE ...] [--no-robustness] [--processes N] [--engine reference|c]
 
 --set overrides one design-file key (dotted, a TOML value), as a what-if on the design.
 """
@@ -36,10 +36,21 @@ DAMPING_SCALES = (0.3, 0.5, 0.7, 1.5, 2.0, 3.0)
 ROBUST_SEGMENT_S = 6.0
 
 
+_ENGINES = {}
+
+
 def _run(args):
-    name, overrides, segments, segment_s, precision, fs, ds = args
+    name, overrides, segments, segment_s, precision, fs, ds, engine = args
     d = D.load_design(name, overrides)
-    segs, stab = spec.run(d, segments, segment_s, precision, fs, ds)
+    make = None
+    if engine == "c":
+        # one compiled regulator per worker process and design: the C gives the reference's bits
+        key = (name, repr(sorted(overrides.items())), precision)
+        if key not in _ENGINES:
+            from ykgen.verify import compiled
+            _ENGINES[key] = compiled(d, precision)
+        make = _ENGINES[key]
+    segs, stab = spec.run(d, segments, segment_s, precision, fs, ds, make_regulator=make)
     return segments, fs, ds, segs, stab["stable"], stab["frozen_radius"]
 
 
@@ -68,6 +79,8 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-robustness", action="store_true", help="skip the perturbed-plant runs")
     ap.add_argument("--processes", type=int, default=2, help="worker processes (default: 2)")
+    ap.add_argument("--engine", choices=("reference", "c"), default="reference",
+                    help="the Python reference (default) or the generated C compiled on this host (the same bits)")
     a = ap.parse_args(argv)
     ov = {}
     for kv in a.set:
@@ -76,12 +89,12 @@ def main(argv=None):
     if a.seed is not None:
         ov["simulation.seed"] = a.seed
     t0 = time.perf_counter()
-    jobs = [(a.design, ov, [t], a.segment_seconds, a.precision, 1.0, 1.0) for t in ONE + TWO + THREE]
-    jobs += [(a.design, ov, st, a.segment_seconds, a.precision, 1.0, 1.0) for st in STEPS]
+    jobs = [(a.design, ov, [t], a.segment_seconds, a.precision, 1.0, 1.0, a.engine) for t in ONE + TWO + THREE]
+    jobs += [(a.design, ov, st, a.segment_seconds, a.precision, 1.0, 1.0, a.engine) for st in STEPS]
     rob = []
     if not a.no_robustness:
-        rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0) for st in ROBUST for fs in FREQUENCY_SCALES]
-        rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds) for st in ROBUST for ds in DAMPING_SCALES]
+        rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0, a.engine) for st in ROBUST for fs in FREQUENCY_SCALES]
+        rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds, a.engine) for st in ROBUST for ds in DAMPING_SCALES]
     if a.processes > 1:
         with ProcessPoolExecutor(a.processes) as pool:
             results = list(pool.map(_run, jobs + rob))

@@ -58,16 +58,17 @@ def _hinf(name):
     """The report's H-infinity section alone: gamma and case one's attenuation with the paper's
     H-infinity controller, beside the adaptive regulator's."""
     import warnings
-    from ykgen import design as D, report as R, simulate as S
+    from ykgen import design as D, report as R, simulate as S, verify as V
     d = D.load_design(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         K, gamma, order, full = R.hinf_baseline(d)
     sc = S.scenario(d, "case1")
     rh = S.run(d, sc, "float64", regulator=R.LTIRegulator(K, d.basis.n_q))
+    make = V.compiled(d)   # the reference's bits, faster
     doc = {"gamma": gamma, "model_order": order, "full_order": full,
            "attenuation_db": rh.metrics["segments"][0]["attenuation_db"],
-           "adaptive_attenuation_db": S.run(d, sc).metrics["segments"][0]["attenuation_db"]}
+           "adaptive_attenuation_db": S.run(d, sc, regulator=make()).metrics["segments"][0]["attenuation_db"]}
     return json.dumps(doc), doc
 
 
@@ -76,7 +77,7 @@ def _spec(name):
     import bench_gipsa_spec
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        doc = bench_gipsa_spec.main([name, "--no-robustness", "--processes", "1"])
+        doc = bench_gipsa_spec.main([name, "--no-robustness", "--processes", "1", "--engine", "c"])
     return buf.getvalue(), doc
 
 
@@ -103,13 +104,13 @@ SIZE_TARGETS = ["cortex-m4f", "cortex-m7d", "cortex-m0plus", "rv32imf", "rv32ima
 SOURCES = {
     "modes-strut": lambda: _modes("strut"),
     "modes-gipsa": lambda: _modes("gipsa"),
-    "sim-strut": lambda: _cli(["simulate", "strut"]),
-    "faults-strut": lambda: _cli(["simulate", "strut", "--scenario", "faults"]),
+    "sim-strut": lambda: _cli(["simulate", "strut", "--engine", "c"]),
+    "faults-strut": lambda: _cli(["simulate", "strut", "--scenario", "faults", "--engine", "c"]),
     "design-strut": lambda: _cli(["design", "strut"], json_out=False),
     "verify-strut": lambda: _cli(["verify", "strut"]),
     "hinf-strut": lambda: _hinf("strut"),
     "hinf-gipsa": lambda: _hinf("gipsa"),
-    "size-strut": lambda: _cli(["size", "strut", "--clock-hz", "168e6"]
+    "size-strut": lambda: _cli(["size", "strut", "--clock-hz", "168e6", "--seconds", "0.2"]
                                + [a for t in SIZE_TARGETS for a in ("--target", t)]),
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1"]),
     "spec-gipsa": lambda: _spec("gipsa"),

@@ -65,11 +65,17 @@ def cmd_simulate(args):
     from . import simulate as sim
     _check_json(args.json, "simulate")
     d = load_design(args.design, _overrides(args))
+    if args.true_plant:
+        d = sim.on_plant(d, load_design(args.true_plant).plant, f"the true plant ({args.true_plant})")
     names = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     scenarios = [sim.scenario(d, n) for n in names]  # all checked before any runs
+    make = None
+    if args.engine == "c":
+        from .verify import compiled
+        make = compiled(d)
     results = []
     for sc in scenarios:
-        r = sim.fault_run(d, sc)
+        r = sim.fault_run(d, sc, make_regulator=make)
         m = dict(r.metrics)
         m["precision"] = d.precision
         results.append(m)
@@ -369,6 +375,12 @@ def build_parser():
     s = _command(sub, "simulate", cmd_simulate, "simulate scenarios in closed loop and print the metrics")
     _design_args(s)
     s.add_argument("--scenario", action="append", help=SCENARIO_HELP)
+    s.add_argument("--true-plant", metavar="DESIGN",
+                   help="simulate on this design's plant (a built-in name or a design file) instead of the "
+                        "design's own model: e.g. a design from an identified model on the structure it came from")
+    s.add_argument("--engine", choices=("reference", "c"), default="reference",
+                   help="what runs the regulator: the Python reference (default), or the generated C compiled "
+                        "on this host, which gives the same bits (ykgen verify checks them) many times faster")
     _json_arg(s, "the metrics")
     g = _command(sub, "generate", cmd_generate, "emit the C99 regulator (NAME.h, NAME.c, ykrt.h, NAME.json, ...)")
     _design_args(g, prefix=True)
@@ -431,6 +443,8 @@ def build_parser():
     q.add_argument("--toolchain", choices=("zig", "gnu"), default="zig",
                    help="zig (pip install ziglang; the default) or the OS's GNU cross toolchains")
     _json_arg(q, "the run's figures and telemetry")
+    from .identification.commands import add_parsers
+    add_parsers(sub, _command)
     return p
 
 

@@ -234,19 +234,25 @@ def check_file(path, kind, what="the JSON report"):
 def write_file(path, text, kind, what="the JSON report"):
     """Write ``text`` to ``path`` atomically (a temporary file beside it, then a rename), after
     the same check as :func:`check_file`."""
-    real = check_file(path, kind, what)
+    atomic_write(check_file(path, kind, what), text, path)
+
+
+def atomic_write(real, text, shown=None):
+    """Write ``text`` to the resolved path ``real`` through a temporary file beside it and a
+    rename: the file is whole or untouched. Errors name ``shown`` (the path as the user gave it)."""
+    shown = real if shown is None else shown
     try:
         fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}{_TMP_TAG}", suffix=".tmp")
     except OSError as e:
-        raise YkgenError(f"cannot write '{path}': {e.strerror}") from None
+        raise YkgenError(f"cannot write '{shown}': {e.strerror}") from None
     try:
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w") as f:
             f.write(text)
         os.chmod(tmp, 0o666 & ~umask())
         with _signals_held():
             os.replace(tmp, real)
     except OSError as e:
-        raise YkgenError(f"cannot write '{path}': {e.strerror}") from None
+        raise YkgenError(f"cannot write '{shown}': {e.strerror}") from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

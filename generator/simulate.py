@@ -194,10 +194,29 @@ def scenario(design, name):
                     scale, desc, faults, twins, damping)
 
 
+def true_plant(design):
+    """The plant the runs simulate: the design's own, or the one ``on_plant`` set."""
+    return getattr(design, "true_plant", None) or design.plant
+
+
+def on_plant(design, plant, what="the true plant"):
+    """A copy of ``design`` whose runs simulate ``plant`` (a plant.Plant at the design's
+    sample rate): the regulator designed from one model (an identified one) on another (the
+    structure it was identified from)."""
+    import copy
+    if abs(plant.fs - design.plant.fs) > 1e-9 * design.plant.fs:
+        raise YkgenError(f"{what} is sampled at {plant.fs:g} Hz, the design at {design.plant.fs:g} Hz")
+    if design.plant.primary is not None and plant.primary is None:
+        raise YkgenError(f"{what} has no primary path: the disturbance needs one, as the design's has")
+    d = copy.copy(design)
+    d.true_plant = plant
+    return d
+
+
 def disturbance(design, sc):
     """w_d at the sensor, from the tones through the primary path (or directly when the design
     has no primary path). Phases continue across segment changes."""
-    pl = design.plant
+    pl = true_plant(design)
     fs = pl.fs
     n_seg = int(round(sc.segment_s * fs))
     rng = np.random.default_rng(sc.seed)
@@ -262,7 +281,7 @@ def _inputs(design, sc):
         elif f.kind == "silence":
             wd[a:b] = 0.0
     sensor = [(f, a, b) for f, a, b in windows if f.kind in ("nan", "stuck", "spike")]
-    G = perturbed(design.G, sc.plant_frequency_scale, sc.plant_damping_scale)
+    G = perturbed(true_plant(design).secondary, sc.plant_frequency_scale, sc.plant_damping_scale)
     return wd, noise, sensor, G
 
 

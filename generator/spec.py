@@ -25,7 +25,8 @@ STABLE_WINDOW_S = 2.0
 FROZEN_EVERY_S = 0.25
 
 
-def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1.0, damping_scale=1.0):
+def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1.0, damping_scale=1.0,
+        make_regulator=None):
     """Simulate the tone sequence (one list of tones per segment) with the regulator on and
     off, the true plant's modal frequencies and dampings scaled. Returns (per-segment
     metrics, stability), stability a dict:
@@ -35,7 +36,9 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     - frozen_radius: the largest |pole| of the loop on the true plant with theta frozen at
       the regulator's theta, taken every FROZEN_EVERY_S over that window
       (youla.frozen_loop_radius): what a firmware that stops adapting there would run;
-    - stable: both, the radius below 1."""
+    - stable: both, the radius below 1.
+    ``make_regulator()``: a fresh regulator to run (default: the reference; the compiled C of
+    ``verify.compiled`` gives the same bits, faster)."""
     sc = copy.copy(S.scenario(design, "case1"))
     sc.name, sc.segments, sc.segment_s = "spec", [list(map(float, t)) for t in segments], float(segment_s)
     sc.settle_s = min(SETTLE_S, segment_s / 2)
@@ -44,7 +47,7 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     fs = design.plant.fs
     total = int(round(sc.segment_s * fs)) * len(sc.segments)
     n = int(round(min(STABLE_WINDOW_S, segment_s / 2) * fs))
-    reg = Regulator(coefficients(design), precision or design.precision)
+    reg = make_regulator() if make_regulator else Regulator(coefficients(design), precision or design.precision)
     # the regulator's own count of clipped commands, read where the window starts: the
     # command the plant gets has been through the DAC, which may clip lower
     mark = {}

@@ -106,6 +106,10 @@ class CRegulator:
     def status(self):
         return int(self.s.status)
 
+    @property
+    def n_saturated(self):
+        return int(self.s.n_saturated)
+
     def update(self, y):
         self._update(self.s, float(y))
 
@@ -123,6 +127,21 @@ class CRegulator:
 
     def reset_adaptation(self):
         getattr(self.lib, f"{self.name}_reset_adaptation")(self.s)
+
+def compiled(design, precision=None):
+    """The design's regulator as C: emitted into a temporary directory, compiled on this host
+    (``CFLAGS``) and loaded. Returns ``make()``, which gives a fresh ``CRegulator`` each call:
+    the engine ``ykgen simulate --engine c`` runs, the same bits as the reference (which is
+    what ``verify`` checks) and many times faster."""
+    from .design import coefficients
+    from .emit import generate
+    precision = precision or design.precision
+    with tempfile.TemporaryDirectory(prefix="ykgen-engine-") as tmp:
+        generate(design, tmp, precision)
+        ffi, lib, dm = build(tmp, design.name)
+    delay_len = delay_length(coefficients(design)["basis"])
+    return lambda: CRegulator(ffi, lib, dm, design.name, precision, delay_len)
+
 
 def delay_length(basis):
     """Length of a delay bank's circular buffer (0 for the recursive banks)."""

@@ -21,6 +21,21 @@ STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion", "-Wdouble
 CLANG = [sys.executable, "-m", "ziglang", "cc"]
 
 
+# a 0.2 s scenario for the command-line tests, whose subject is not the run's length
+SHORT = "\n[scenarios.q]\nsegments = [[35.0]]\nduration_s = 0.2\n"
+
+
+def short_design(tmp_path, name="g"):
+    """The strut example with the short scenario, as a design file, and its C generated from
+    that file into tmp_path/name: (design file, output directory)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    f = tmp_path / "s.toml"
+    f.write_text(D.example_text("strut").replace('name = "strut"', f'name = "{name}"', 1) + SHORT)
+    out = tmp_path / name
+    emit.generate(D.load_design(str(f)), out)
+    return f, out
+
+
 def gen(tmp_path, spec="strut", name="g", **ov):
     """Generate into tmp_path/name; the design's C prefix is `name` unless ov says otherwise."""
     ov.setdefault("name", name)
@@ -83,14 +98,15 @@ def test_bit_exact_random_plants(tmp_path_factory, basis, realization, n, seed, 
 
 
 def test_one_ulp_change_is_caught_and_located(tmp_path):
-    d, out = gen(tmp_path)
+    f, out = short_design(tmp_path)
     c = out / "g.c"
     text = c.read_text()
     m = re.search(r"g_obs_F\[\d+\] = \{ (\S+)f,", text)
     v = np.float32(float(m.group(1)))
     v2 = np.nextafter(v, np.float32(np.inf))
     c.write_text(text.replace(m.group(0), m.group(0).replace(m.group(1), emit.literal(v2, "float32")[:-1]), 1))
-    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", "strut", "--prefix", "g", "--against",
+    # case one: a one-ulp change of one gain need not move a bit within the short scenario
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", str(f), "--against",
                         str(out), "--scenario", "case1", "--random", "0"], capture_output=True, text=True)
     assert p.returncode == 1
     line = text[: m.start()].count("\n") + 1
@@ -99,31 +115,37 @@ def test_one_ulp_change_is_caught_and_located(tmp_path):
 
 
 def test_against_an_unchanged_directory_passes_and_reports_json(tmp_path):
-    d, out = gen(tmp_path)
+    f, out = short_design(tmp_path)
     js = tmp_path / "r.json"
-    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", "strut", "--prefix", "g", "--against",
-                        str(out), "--scenario", "case1", "--random", "1", "--json", str(js)],
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", str(f), "--against",
+                        str(out), "--scenario", "q", "--random", "1", "--random-samples", "500", "--json", str(js)],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
     doc = json.loads(js.read_text())
     assert doc["ok"] and doc["files"] == [] and doc["hash"]["directory"] == doc["hash"]["design"]
-    assert doc["precisions"][0]["values_compared"] > 2_000_000
+    # every state value of g_t (its size from the header) at the start and after each of the
+    # 400 + 500 samples of the two runs
+    NAME = "G"
+    dm = V._dims((out / "g.h").read_text(), NAME)
+    per = dm["N"] + 2 * dm["NT"] + dm["NF"] + 2 * dm["NBANK"] + 3 * dm["NQ"] + dm["NU"] + 5
+    assert doc["precisions"][0]["values_compared"] >= (400 + 500) * per
 
 
 def test_relative_paths(tmp_path):
     """The README's commands use relative paths: -o out/strut, --against out/strut."""
     run = lambda *a: subprocess.run([sys.executable, "-m", "ykgen.cli", *a], capture_output=True, text=True,  # noqa: E731
                                     cwd=tmp_path)
-    assert run("generate", "strut", "-o", "out/strut").returncode == 0
-    p = run("verify", "strut", "--against", "out/strut", "--scenario", "case1", "--random", "0")
+    short_design(tmp_path)
+    assert run("generate", "s.toml", "-o", "out/strut").returncode == 0
+    p = run("verify", "s.toml", "--against", "out/strut", "--scenario", "q", "--random", "0")
     assert p.returncode == 0, p.stdout + p.stderr
 
 
 def test_stale_copy_is_reported(tmp_path):
-    d, out = gen(tmp_path)
+    f, out = short_design(tmp_path)
     d2 = D.load_design("strut", {"name": "g", "adaptation.forgetting": 0.98})
-    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", "strut", "--prefix", "g", "--against",
-                        str(out), "--random", "0", "--scenario", "case1"], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "ykgen.cli", "verify", str(f), "--against",
+                        str(out), "--random", "0", "--scenario", "q"], capture_output=True, text=True)
     assert p.returncode == 0
     fresh = emit.render(d2)
     assert V.diff_dir(fresh, out)  # another design's files differ, by file and line

@@ -118,17 +118,21 @@ def test_gipsa_report(tmp_path):
     _check_report(tmp_path / "gipsa", doc)
 
 
-def test_mat_plant_report(tmp_path):
-    # a user plant from a MATLAB file: the strut's model saved as (A, B, C, D, Ts)
+def test_mat_plant_report_without_slycot(tmp_path, monkeypatch):
+    """A user plant from a MATLAB file (the strut's model saved as A, B, C, D, Ts), on a machine
+    without slycot: the H-infinity section says why it is missing."""
+    import sys
+    monkeypatch.setitem(sys.modules, "slycot", None)   # import slycot now raises ImportError
     s = D.load_design("strut")
     G = s.G
     scipy.io.savemat(tmp_path / "p.mat", {"A": G.A, "B": G.B.reshape(-1, 1), "C": G.C.reshape(1, -1), "D": 0.0,
                                           "Ts": G.dt})
     (tmp_path / "u.toml").write_text('name = "matplant"\n[plant.secondary]\nfile = "p.mat"\n')
     du = D.load_design(str(tmp_path / "u.toml"))
-    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("kautz",), hinf=False)
-    _check_report(tmp_path / "user", doc)
-    assert doc["plant_info"]["order"] == G.n and doc["hinf"] is None
+    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("kautz",))
+    html = _check_report(tmp_path / "user", doc)
+    assert doc["plant_info"]["order"] == G.n
+    assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html
 
 
 def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
@@ -151,25 +155,21 @@ def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "mine"]   # no temporary left behind
 
 
-def test_an_earlier_report_is_replaced_and_the_parent_created(tmp_path):
-    d = D.load_design("strut")
-    out = tmp_path / "a" / "b" / "rep"
-    R.build(D.load_design("strut", {"adaptation.forgetting": 0.98}), out, segment_s=0.5, progress=False,
-            bases=("kautz",), hinf=False)
+def test_an_earlier_report_is_replaced_whole(tmp_path, strut_report):
+    """A copy of another design's report, unchanged, is ykgen's own: a new report replaces it
+    whole (the parents of a new output directory are created as for generate, test_emit.py)."""
+    import shutil
+    _, earlier, _ = strut_report
+    out = tmp_path / "rep"
+    shutil.copytree(earlier, out)
     first = (out / "report.json").read_text()
+    assert (out / "hinf_psd.png").exists()
+    d = D.load_design("strut", {"adaptation.forgetting": 0.98})
     doc = R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
     assert (out / "report.json").read_text() != first
-    assert sorted(p.name for p in out.parent.iterdir()) == ["rep"]
+    assert not (out / "hinf_psd.png").exists()     # nothing of the earlier report lingers
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
     assert doc["scenarios"]["case1"]["precision"] == d.precision
-
-
-def test_without_slycot_the_section_says_so(tmp_path, monkeypatch):
-    import sys
-    monkeypatch.setitem(sys.modules, "slycot", None)   # import slycot now raises ImportError
-    d = D.load_design("strut")
-    doc = R.build(d, tmp_path / "r", segment_s=0.6, progress=False, bases=("kautz",))
-    html = _check_report(tmp_path / "r", doc)
-    assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html
 
 
 def test_tolerance_table_central_loop_against_python_control(strut_report):

@@ -129,3 +129,23 @@ def test_run_many_gives_each_run_the_bits_of_its_own_run(strut):
             assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
         assert a.metrics == b.metrics
     assert not np.array_equal(alone[0].e, alone[1].e) and not np.array_equal(alone[0].e, alone[2].e)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_engine_c_gives_the_references_metrics(tmp_path, precision):
+    """`ykgen simulate --engine c` runs the compiled C: every metric it prints and writes must
+    be the reference's, to the bit (the figures of the docs come from that engine), on a short
+    scenario with a fault and a change of tones."""
+    import json
+    from ykgen.cli import main
+    design = tmp_path / "s.toml"
+    design.write_text(D.example_text("strut") + "\n[scenarios.q]\nsegments = [[35.0], [70.0, 105.0]]\n"
+                      "duration_s = 1.2\nfaults = [{kind = \"spike\", start_s = 0.3, duration_s = 0.05, period = 7}]\n")
+    docs = []
+    for engine in ("reference", "c"):
+        out = tmp_path / f"{engine}.json"
+        assert main(["simulate", str(design), "--scenario", "q", "--precision", precision, "--engine", engine,
+                     "--json", str(out)]) == 0
+        docs.append(json.loads(out.read_text()))
+    assert docs[0]["scenarios"][0]["recovery"], "the fault must be in the run"
+    assert docs[0] == docs[1]

@@ -70,8 +70,13 @@ def _size_cli(*args, compare=False):
 
 
 def test_budgets_fail_when_over_and_pass_when_under(tmp_path):
-    p = _size_cli("--budget-flash", "100")
-    assert p.returncode == 1 and "over budget" in p.stdout
+    # each budget judged on its own: one line per budget exceeded, naming it
+    p = _size_cli("--budget-flash", "100", "--budget-cycles", "10", "--budget-ram", "10")
+    assert p.returncode == 1
+    over = [ln for ln in p.stdout.splitlines() if ln.startswith("over budget: cortex-m4f: ")]
+    assert len(over) == 3, p.stdout
+    assert "cycles > budget 10" in over[0] and "flash" in over[1] and "> budget 100" in over[1]
+    assert "RAM" in over[2] and "> budget 10" in over[2]
     p = _size_cli("--budget-flash", "1e6", "--budget-ram", "1e6", "--budget-cycles", "1e9", "--json", str(tmp_path / "s.json"),
                   compare=True)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -83,10 +88,6 @@ def test_budgets_fail_when_over_and_pass_when_under(tmp_path):
     ratio = dense["instructions"]["max"] / doc["targets"][0]["instructions"]["max"]
     assert ratio > 1.2 and f"{ratio:.2f} x fewer instructions" in p.stdout
     assert "| cortex-m4f, dense (float32) |" in p.stdout
-    p = _size_cli("--budget-cycles", "10")
-    assert p.returncode == 1
-    p = _size_cli("--budget-ram", "10")
-    assert p.returncode == 1
 
 
 def test_size_bad_input():

@@ -29,10 +29,13 @@ def test_theta_bound_restarts_adaptation_bit_exactly(tmp_path):
     d = D.load_design("strut", {"name": "tb", "safety.theta_limit": 0.5})
     out = tmp_path / "g"
     emit.generate(d, out)
-    rep = V.verify_dir(d, out, d.precision, ("case1",), random_runs=1, random_samples=500)
-    assert rep.ok, rep.mismatch
     from ykgen import simulate as S
     from ykgen.reference import Regulator
+    ffi, lib, dm = V.build(out, d.name)
     ref = Regulator(D.coefficients(d), d.precision)
-    S.run(d, S.scenario(d, "case1"), regulator=ref)
+    rep = V.Report(d.precision)
+    ls = V.Lockstep(V.CRegulator(ffi, lib, dm, d.name, d.precision), ref, rep, "scenario case1")
+    S.run(d, S.scenario(d, "case1"), regulator=ref, on_sample=ls.step)
+    ls.finish()
+    assert rep.ok, rep.mismatch
     assert ref.n_resets > 0 and ref.status & 0x4

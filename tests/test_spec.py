@@ -2,11 +2,11 @@
 and step sequences that neither the design (60/75/90 Hz) nor the benchmark script
 (benchmarks/bench_gipsa_spec.py) uses, and the perturbed plants within the tolerance that
 docs/report.md states."""
-from concurrent.futures import ProcessPoolExecutor
+import functools
 
 import pytest
 
-from ykgen import design as D, spec
+from ykgen import design as D, spec, verify as V
 
 UNSEEN = [[[53.0]], [[67.0]], [[81.0]], [[92.0]],
           [[52.0, 73.0]], [[58.0, 91.0]], [[64.0, 70.0]],
@@ -17,14 +17,19 @@ PERTURBED = [(0.99, 1.0), (1.01, 1.0), (1.0, 0.5), (1.0, 1.5)]
 ROBUST_SEQUENCES = [[[58.0, 84.0], [66.0, 93.0]], [[52.0, 66.0, 93.0]]]
 
 
-def _job(args):
-    segments, segment_s, fs, ds = args
-    return spec.run(D.load_design("gipsa"), segments, segment_s, "float32", fs, ds)
+@functools.lru_cache(maxsize=1)
+def _engine():
+    """The GIPSA regulator compiled on the host: the reference's bits (tests/test_emit.py
+    proves them on GIPSA's scenarios), at a fraction of the reference's time."""
+    return V.compiled(D.load_design("gipsa"), "float32")
+
+
+def _run(segments, segment_s, fs, ds):
+    return spec.run(D.load_design("gipsa"), segments, segment_s, "float32", fs, ds, make_regulator=_engine())
 
 
 def _map(jobs):
-    with ProcessPoolExecutor(2) as pool:
-        return list(pool.map(_job, jobs))
+    return [_run(*j) for j in jobs]
 
 
 def test_gipsa_meets_the_specification_on_tone_sets_it_was_not_tuned_on():
@@ -68,10 +73,9 @@ def test_the_stability_judge_sees_an_unstable_loop():
     each half of the judge must be able to say so, or the tolerance test above proves nothing.
     From 55/80 Hz the command saturates; on 60/90 Hz alone the residual stays below open loop
     but bursts, and the loop with theta frozen there is unstable."""
-    d = D.load_design("gipsa")
-    _, sat = spec.run(d, [[55.0, 80.0], [60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
+    _, sat = _run([[55.0, 80.0], [60.0, 90.0]], 6.0, 1.1, 1.0)
     assert not sat["simulated"] and not sat["stable"]
-    _, burst = spec.run(d, [[60.0, 90.0]], 6.0, "float32", 1.1, 1.0)
+    _, burst = _run([[60.0, 90.0]], 6.0, 1.1, 1.0)
     assert burst["simulated"] and burst["frozen_radius"] > 1.0 and not burst["stable"]
 
 

@@ -1,0 +1,173 @@
+"""A state-space model from one record: N4SID for A and C (the ``nfoursid`` package, a
+maintained PO-MOESP/N4SID implementation on PyPI), then the input matrix B, the feedthrough D
+and the initial state by linear least squares on the output error, with the order chosen by
+Akaike's criterion over the candidates (or given).
+
+Why B and D by least squares: with A and C fixed the simulated output is linear in B, D and
+x0, so the output-error optimum is one linear solve. N4SID's own B and D come from a
+one-step-ahead fit that weighs high-frequency noise as much as the lightly damped modes; the
+output-error refit is what the validation (the simulated output on held-out data) judges, and
+it lets D be held at zero: a sampled plant with a hold and a computation delay has none.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+
+from ..errors import YkgenError
+
+#: samples of estimation data per block row that N4SID's Hankel matrices need at the least
+SAMPLES_PER_BLOCK_ROW = 8
+
+
+@dataclass
+class Model:
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: float
+    dt: float
+    order: int
+    block_rows: int
+    singular_values: np.ndarray
+    aic: dict                      # order -> Akaike's criterion on the estimation data
+    chosen_by: str                 # "aic" or "given"
+    noise_cov: np.ndarray          # N4SID's joint covariance [[R, S^T], [S, Q]] of the innovations
+    notes: list = field(default_factory=list)
+
+    def freqresp(self, f_hz):
+        from ..plant import frequency_response
+        z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * self.dt)
+        return frequency_response(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), z)[:, 0, 0] + self.D
+
+
+def markov_rows(A, C, n):
+    """C A^k for k = 0 .. n-1, as rows."""
+    out = np.empty((n, A.shape[0]))
+    row = np.array(C, float)
+    for k in range(n):
+        out[k] = row
+        row = row @ A
+    return out
+
+
+def output_regressors(A, C, u, feedthrough):
+    """Columns whose combination with (B, x0[, D]) is the simulated output of (A, B, C, D) from
+    x0: y(k) = sum_m C A^(k-1-m) B u(m) + C A^k x0 + D u(k)."""
+    N = u.shape[0]
+    H = markov_rows(A, C, N)
+    conv = scipy.signal.fftconvolve(H, u[:, None], axes=0)[:N]
+    phi_b = np.vstack([np.zeros((1, A.shape[0])), conv[:-1]])
+    cols = [phi_b, H]
+    if feedthrough:
+        cols.append(u[:, None])
+    return np.hstack(cols)
+
+
+def fit_bd(A, C, u, y, feedthrough):
+    """Least-squares B, x0 and D (0 unless ``feedthrough``) for fixed A, C; returns
+    (B, x0, D, simulated output)."""
+    n = A.shape[0]
+    R = output_regressors(A, C, u, feedthrough)
+    scale = np.linalg.norm(R, axis=0)
+    scale[scale == 0] = 1.0
+    theta, *_ = np.linalg.lstsq(R / scale, y, rcond=None)
+    theta = theta / scale
+    B, x0 = theta[:n], theta[n:2 * n]
+    D = float(theta[2 * n]) if feedthrough else 0.0
+    return B, x0, D, R @ theta
+
+
+def _stabilized(A):
+    """A with every eigenvalue on or outside the unit circle reflected inside (lambda ->
+    lambda / |lambda|^2, which keeps the frequency and the damping's magnitude); the number moved."""
+    lam, V = np.linalg.eig(A)
+    out = np.abs(lam) >= 1.0
+    if not out.any():
+        return A, 0
+    lam = np.where(out, lam / np.abs(lam) ** 2 * (1 - 1e-9), lam)
+    return np.real(V @ np.diag(lam) @ np.linalg.inv(V)), int(out.sum())
+
+
+def _observability_decomposition(nf, u, y, i):
+    """The SVD of N4SID's oblique projection, as nfoursid's system identification computes it
+    (R32 R22^+ [U; Y] over the block Hankel matrices), but thin: nfoursid takes the full SVD,
+    whose right factor has N^2 entries (3 GB for a 20 000-sample record), of which only the
+    first rows are used. Computed once; each candidate order's state sequence is its leading
+    rows (nfoursid's reduce_decomposition), where system_identification(rank=n) would take
+    an SVD per order."""
+    from nfoursid.utils import Decomposition, Utils
+    uy = np.concatenate([Utils.block_hankel_matrix(u.reshape(-1, 1), i), Utils.block_hankel_matrix(y.reshape(-1, 1), i)])
+    obs = nf.R32 @ np.linalg.pinv(nf.R22) @ uy
+    lu, s, vh = np.linalg.svd(obs, full_matrices=False)
+    return Decomposition(lu, np.diag(s), vh)
+
+
+def n4sid(u, y, fs, order=None, max_order=40, block_rows=None, feedthrough=False):
+    """Identify (A, B, C, D) from the input ``u`` and the output ``y`` sampled at ``fs``."""
+    try:
+        import pandas as pd
+        from nfoursid.nfoursid import NFourSID
+        from nfoursid.utils import Utils
+    except ImportError:
+        raise YkgenError("ykgen identify needs the nfoursid package: pip install 'ykgen[identify]' "
+                         "(or pip install nfoursid==1.0.2)") from None
+
+    N = u.shape[0]
+    top = int(order) if order is not None else int(max_order)
+    i = int(block_rows) if block_rows is not None else top + 1
+    if i <= top:
+        raise YkgenError(f"--block-rows must exceed the order ({top}), got {i}")
+    if N < SAMPLES_PER_BLOCK_ROW * i:
+        raise YkgenError(f"too few samples for order {top}: {N} to estimate from, N4SID with {i} block rows needs "
+                         f"at least {SAMPLES_PER_BLOCK_ROW * i}; give a longer record or a lower --order/--max-order")
+    nf = NFourSID(pd.DataFrame({"u": u, "y": y}), output_columns=["y"], input_columns=["u"], num_block_rows=i)
+    nf.subspace_identification()
+    sv = np.diag(nf.R32_decomposition.eigenvalues).copy()
+    full = _observability_decomposition(nf, u, y, i)
+    candidates = [top] if order is not None else list(range(1, top + 1))
+    aic, fits = {}, {}
+    for n in candidates:
+        nf.x_dim = n
+        ss, cov = nf._identify_state_space(Utils.reduce_decomposition(full, n))
+        A, C = np.asarray(ss.a, float), np.asarray(ss.c, float).ravel()
+        if not np.all(np.isfinite(A)) or not np.all(np.isfinite(C)):
+            continue
+        A, moved = _stabilized(A)
+        B, x0, D, yhat = fit_bd(A, C, u, y, feedthrough)
+        err = y - yhat
+        var = float(err @ err) / N
+        p = 2 * n + (1 if feedthrough else 0)
+        aic[n] = N * np.log(max(var, 1e-300)) + 2 * p
+        fits[n] = (A, B, C, D, cov, moved)
+    if not fits:
+        raise YkgenError("N4SID found no usable model in the record (every candidate order failed)")
+    best = min(aic, key=aic.get) if order is None else top
+    A, B, C, D, cov, moved = fits[best]
+    m = Model(A, B, C, D, 1.0 / fs, best, i, sv, aic, "aic" if order is None else "given", np.asarray(cov))
+    if moved:
+        m.notes.append(f"{moved} pole(s) on or outside the unit circle reflected inside (a stable structure has none)")
+    return m
+
+
+def reduce(model, order):
+    """Balanced truncation to ``order`` states (python-control's balred, which uses slycot);
+    returns (reduced Model, the error bound 2 x the sum of the discarded Hankel singular
+    values, the Hankel singular values)."""
+    import control
+    if order >= model.order:
+        raise YkgenError(f"--reduce {order} is not below the identified order {model.order}")
+    if order < 1:
+        raise YkgenError(f"--reduce must be at least 1, got {order}")
+    sys = control.ss(model.A, model.B.reshape(-1, 1), model.C.reshape(1, -1), model.D, model.dt)
+    try:
+        hsv = np.asarray(control.hankel_singular_values(sys))
+        red = control.balanced_reduction(sys, order, method="truncate")
+    except (ImportError, control.ControlSlycot) as e:
+        raise YkgenError(f"--reduce needs slycot (pip install slycot): {e}") from None
+    bound = 2.0 * float(np.sum(hsv[order:]))
+    r = Model(np.asarray(red.A), np.asarray(red.B).ravel(), np.asarray(red.C).ravel(),
+              float(np.asarray(red.D).ravel()[0]), model.dt, order, model.block_rows, model.singular_values,
+              model.aic, model.chosen_by, model.noise_cov, list(model.notes))
+    r.notes.append(f"reduced from order {model.order} by balanced truncation (error bound {bound:.3g} in gain)")
+    return r, bound, hsv

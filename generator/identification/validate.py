@@ -1,0 +1,143 @@
+"""Validation of an identified model as the field does it (Ljung, *System Identification*,
+ch. 16):
+
+- the simulated-output fit on held-out data, 100 (1 - |y - y_sim| / |y - mean y|) in percent
+  (the normalized RMS fit of MATLAB's ``compare``), the initial state estimated on that data;
+- the residuals of the one-step-ahead predictor (the model with N4SID's noise model, its
+  Kalman gain from the innovation covariance) tested for whiteness and for independence from
+  past and future inputs, each at the 99 % level: the autocorrelation at lags 1..M against
+  the band +/-2.58/sqrt(N) and the portmanteau statistic N (N + 2) sum r(k)^2 / (N - k)
+  against chi-square(M); the input cross-correlation at lags -M..M with the statistic
+  N r^T R_u^-1 r against chi-square(2M + 1) (R_u the input's normalized autocorrelation, so
+  that a coloured input such as a chirp is accounted for);
+- the model's frequency response against the non-parametric H1 estimate (cross over auto
+  spectrum, Welch) from the same data, where the coherence says the estimate is good.
+"""
+import numpy as np
+import scipy.linalg
+import scipy.signal
+import scipy.stats
+
+
+LAGS = 25
+CONFIDENCE = 0.99
+COHERENCE_MIN = 0.9
+
+
+def fit_percent(model, u, y):
+    """Normalized RMS fit of the simulated output on (u, y), x0 estimated; (fit %, y_sim)."""
+    from .estimate import output_regressors
+    n = model.order
+    R = output_regressors(model.A, model.C, u, False)
+    y_b = R[:, :n] @ model.B + model.D * u
+    # the initial state alone by least squares: B and D stay the model's
+    H = R[:, n:2 * n]
+    scale = np.linalg.norm(H, axis=0)
+    scale[scale == 0] = 1.0
+    x0, *_ = np.linalg.lstsq(H / scale, y - y_b, rcond=None)
+    ysim = y_b + H @ (x0 / scale)
+    return 100.0 * (1.0 - np.linalg.norm(y - ysim) / np.linalg.norm(y - y.mean())), ysim
+
+
+def predictor_gain(model):
+    """The steady-state Kalman predictor gain of the innovations model, from N4SID's
+    covariance; None when that covariance does not give one."""
+    cov = model.noise_cov
+    n = model.order
+    if cov.shape != (n + 1, n + 1):
+        return None
+    R, S, Q = cov[:1, :1], cov[1:, :1], cov[1:, 1:]
+    try:
+        P = scipy.linalg.solve_discrete_are(model.A.T, model.C.reshape(-1, 1), Q, R, s=S)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    K = (model.A @ P @ model.C + S.ravel()) / float(model.C @ P @ model.C + R[0, 0])
+    if np.max(np.abs(np.linalg.eigvals(model.A - np.outer(K, model.C)))) >= 1.0:
+        return None
+    return K
+
+
+def residuals(model, u, y):
+    """One-step-ahead prediction errors (and whether the noise model gave them; without it
+    they are the simulation errors)."""
+    K = predictor_gain(model)
+    A, B, C, D = model.A, model.B, model.C, model.D
+    if K is None:
+        _, ysim = fit_percent(model, u, y)
+        return y - ysim, False
+    x = np.zeros(A.shape[0])
+    e = np.empty_like(y)
+    AK = A - np.outer(K, C)
+    BK = B - K * D
+    for k in range(y.shape[0]):
+        e[k] = y[k] - C @ x - D * u[k]
+        x = AK @ x + BK * u[k] + K * y[k]
+    # the predictor's start-up from x = 0 is not the model's error
+    return e, True
+
+
+def _xcorr(a, b, lags):
+    """Normalized cross-correlation r_ab(k) = sum a(t) b(t - k) / (N sigma_a sigma_b), for k in lags."""
+    N = a.shape[0]
+    a = a - a.mean()
+    b = b - b.mean()
+    den = N * a.std() * b.std()
+    out = []
+    for k in lags:
+        if k >= 0:
+            out.append(float(a[k:] @ b[:N - k]) / den)
+        else:
+            out.append(float(a[:N + k] @ b[-k:]) / den)
+    return np.array(out)
+
+
+def residual_tests(e, u, lags=LAGS, confidence=CONFIDENCE):
+    """Whiteness of e and its independence of u, at ``confidence``; dict of the correlations,
+    the band, the statistics and their p-values, and a verdict for each."""
+    N = e.shape[0]
+    band = scipy.stats.norm.ppf(0.5 + confidence / 2) / np.sqrt(N)
+    k = np.arange(1, lags + 1)
+    r_ee = _xcorr(e, e, k)
+    q = N * (N + 2) * float(np.sum(r_ee ** 2 / (N - k)))
+    p_white = float(scipy.stats.chi2.sf(q, lags))
+    kk = np.arange(-lags, lags + 1)
+    r_eu = _xcorr(e, u, kk)
+    r_uu = _xcorr(u, u, np.arange(0, 2 * lags + 1))
+    Ru = scipy.linalg.toeplitz(r_uu)
+    try:
+        s = N * float(r_eu @ np.linalg.solve(Ru, r_eu))
+    except np.linalg.LinAlgError:
+        s = N * float(r_eu @ np.linalg.lstsq(Ru, r_eu, rcond=None)[0])
+    p_indep = float(scipy.stats.chi2.sf(s, 2 * lags + 1))
+    alpha = 1.0 - confidence
+    return {"lags": int(lags), "confidence": confidence, "band": float(band),
+            "autocorrelation": r_ee.tolist(), "cross_correlation": r_eu.tolist(),
+            "auto_outside_band": int(np.sum(np.abs(r_ee) > band)),
+            "cross_outside_band": int(np.sum(np.abs(r_eu) > band)),
+            "whiteness_statistic": q, "whiteness_p": p_white, "white": p_white > alpha,
+            "independence_statistic": s, "independence_p": p_indep, "independent": p_indep > alpha}
+
+
+def frequency_check(model, u, y, fs, coherence_min=COHERENCE_MIN):
+    """The model against the H1 estimate where the coherence is at least ``coherence_min``:
+    frequencies, H1, coherence, the model's response, and the largest and median gain error
+    in dB over those frequencies."""
+    nper = int(min(max(256, 2 ** int(np.log2(max(u.shape[0] // 8, 1)))), u.shape[0]))
+    f, Puu = scipy.signal.welch(u, fs, nperseg=nper)
+    _, Puy = scipy.signal.csd(u, y, fs, nperseg=nper)
+    _, coh = scipy.signal.coherence(u, y, fs, nperseg=nper)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H1 = Puy / Puu
+    G = model.freqresp(f)
+    good = (coh >= coherence_min) & (f > 0) & np.isfinite(H1) & (np.abs(H1) > 0)
+    with np.errstate(divide="ignore"):
+        err_db = 20 * np.log10(np.abs(G[good]) / np.abs(H1[good]))
+    out = {"f_hz": f, "H1": H1, "coherence": coh, "model": G, "good": good,
+           "points": int(good.sum()), "coherence_min": coherence_min}
+    if good.any():
+        out.update(band_hz=[float(f[good].min()), float(f[good].max())],
+                   max_gain_error_db=float(np.max(np.abs(err_db))),
+                   median_gain_error_db=float(np.median(np.abs(err_db))))
+    else:
+        out.update(band_hz=None, max_gain_error_db=None, median_gain_error_db=None)
+    return out
