@@ -15,6 +15,7 @@ example), measured in simulation and printed as tables; asserts nothing.
 
     python benchmarks/bench_gipsa_spec.py [DESIGN] [--segment-seconds S] [--precision P]
         [--seed N] [--set KEY=VALUE ...] [--no-robustness] [--processes N] [--engine reference|c]
+        [--true-plant DESIGN]
 
 --set overrides one design-file key (dotted, a TOML value), as a what-if on the design.
 """
@@ -40,12 +41,15 @@ _ENGINES = {}
 
 
 def _run(args):
-    name, overrides, segments, segment_s, precision, fs, ds, engine = args
+    name, overrides, segments, segment_s, precision, fs, ds, engine, true_plant = args
     d = D.load_design(name, overrides)
+    if true_plant:
+        from ykgen import simulate
+        d = simulate.on_plant(d, D.load_design(true_plant).plant)
     make = None
     if engine == "c":
         # one compiled regulator per worker process and design: the C gives the reference's bits
-        key = (name, repr(sorted(overrides.items())), precision)
+        key = (name, repr(sorted(overrides.items())), precision)   # the regulator, whatever the true plant
         if key not in _ENGINES:
             from ykgen.verify import compiled
             _ENGINES[key] = compiled(d, precision)
@@ -79,6 +83,8 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-robustness", action="store_true", help="skip the perturbed-plant runs")
     ap.add_argument("--processes", type=int, default=2, help="worker processes (default: 2)")
+    ap.add_argument("--true-plant", metavar="DESIGN", help="run on this design's plant (e.g. the design from an "
+                    "identified model on the published one)")
     ap.add_argument("--engine", choices=("reference", "c"), default="reference",
                     help="the Python reference (default) or the generated C compiled on this host (the same bits)")
     a = ap.parse_args(argv)
@@ -89,19 +95,19 @@ def main(argv=None):
     if a.seed is not None:
         ov["simulation.seed"] = a.seed
     t0 = time.perf_counter()
-    jobs = [(a.design, ov, [t], a.segment_seconds, a.precision, 1.0, 1.0, a.engine) for t in ONE + TWO + THREE]
-    jobs += [(a.design, ov, st, a.segment_seconds, a.precision, 1.0, 1.0, a.engine) for st in STEPS]
+    jobs = [(a.design, ov, [t], a.segment_seconds, a.precision, 1.0, 1.0, a.engine, a.true_plant) for t in ONE + TWO + THREE]
+    jobs += [(a.design, ov, st, a.segment_seconds, a.precision, 1.0, 1.0, a.engine, a.true_plant) for st in STEPS]
     rob = []
     if not a.no_robustness:
-        rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0, a.engine) for st in ROBUST for fs in FREQUENCY_SCALES]
-        rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds, a.engine) for st in ROBUST for ds in DAMPING_SCALES]
+        rob = [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, fs, 1.0, a.engine, a.true_plant) for st in ROBUST for fs in FREQUENCY_SCALES]
+        rob += [(a.design, ov, st, ROBUST_SEGMENT_S, a.precision, 1.0, ds, a.engine, a.true_plant) for st in ROBUST for ds in DAMPING_SCALES]
     if a.processes > 1:
         with ProcessPoolExecutor(a.processes) as pool:
             results = list(pool.map(_run, jobs + rob))
     else:
         results = [_run(j) for j in jobs + rob]
     nominal, perturbed = results[:len(jobs)], results[len(jobs):]
-    extra = "".join(f", {k} = {v}" for k, v in ov.items())
+    extra = "".join(f", {k} = {v}" for k, v in ov.items()) + (f", on the plant of {a.true_plant}" if a.true_plant else "")
     print(f"design {a.design}{extra}, {a.precision}, {a.segment_seconds:g} s a segment, PSD from "
           f"{spec.SETTLE_S:g} s after each change; limits: tones >= {spec.SUPPRESSION_DB:g} dB, amplification "
           f"<= 6 / 7 / 9 dB (1 / 2 / 3 tones), response <= {spec.RESPONSE_S:g} s")

@@ -99,6 +99,13 @@ def _modes(name):
     return "\n".join(lines), {}
 
 
+def _identify():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import bench_identify
+    doc = bench_identify.run(verify=False, gipsa=False)
+    return bench_identify.report(doc), doc
+
+
 SIZE_TARGETS = ["cortex-m4f", "cortex-m7d", "cortex-m0plus", "rv32imf", "rv32imac"]
 
 SOURCES = {
@@ -114,6 +121,7 @@ SOURCES = {
                                + [a for t in SIZE_TARGETS for a in ("--target", t)]),
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1"]),
     "spec-gipsa": lambda: _spec("gipsa"),
+    "identify-strut": _identify,
 }
 
 

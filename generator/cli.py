@@ -472,6 +472,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("ykgen: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (ykgen ... | head): stop quietly, as other command-line tools do
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except Terminated:
         print("ykgen: terminated", file=sys.stderr)
         return 143

@@ -60,7 +60,7 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     simulated = bool(np.all(np.isfinite(r.e[-n:]))
                      and np.std(r.e[-n:]) < np.std(r.e_off[-n:])
                      and reg.n_saturated == mark["saturated"])
-    G = perturbed(design.G, sc.plant_frequency_scale, sc.plant_damping_scale)
+    G = perturbed(S.true_plant(design).secondary, sc.plant_frequency_scale, sc.plant_damping_scale)
     every = max(1, int(round(FROZEN_EVERY_S * r.fs)))
     radius = max(youla.frozen_loop_radius(G, design.central, design.basis, design.Fz,
                                           np.asarray(r.theta[k], float))

@@ -18,6 +18,8 @@ from ..errors import YkgenError
 
 #: samples of estimation data per block row that N4SID's Hankel matrices need at the least
 SAMPLES_PER_BLOCK_ROW = 8
+#: the longer horizon tried, in multiples of (the largest order + 1)
+BLOCK_ROWS_LONG = 2.5
 
 
 @dataclass
@@ -32,7 +34,6 @@ class Model:
     singular_values: np.ndarray
     aic: dict                      # order -> Akaike's criterion on the estimation data
     chosen_by: str                 # "aic" or "given"
-    noise_cov: np.ndarray          # N4SID's joint covariance [[R, S^T], [S, Q]] of the innovations
     notes: list = field(default_factory=list)
 
     def freqresp(self, f_hz):
@@ -115,12 +116,29 @@ def n4sid(u, y, fs, order=None, max_order=40, block_rows=None, feedthrough=False
 
     N = u.shape[0]
     top = int(order) if order is not None else int(max_order)
-    i = int(block_rows) if block_rows is not None else top + 1
-    if i <= top:
-        raise YkgenError(f"--block-rows must exceed the order ({top}), got {i}")
-    if N < SAMPLES_PER_BLOCK_ROW * i:
-        raise YkgenError(f"too few samples for order {top}: {N} to estimate from, N4SID with {i} block rows needs "
-                         f"at least {SAMPLES_PER_BLOCK_ROW * i}; give a longer record or a lower --order/--max-order")
+    if block_rows is not None:
+        rows = [int(block_rows)]
+        if rows[0] <= top:
+            raise YkgenError(f"--block-rows must exceed the order ({top}), got {rows[0]}")
+    else:
+        # the horizon: one past the largest order, and a longer one (which sees slow, lightly
+        # damped modes that a short horizon at a high sample rate misses), where the record
+        # allows it; the criterion compares them
+        rows = [top + 1] + [r for r in (int(BLOCK_ROWS_LONG * (top + 1)),) if SAMPLES_PER_BLOCK_ROW * r <= N]
+    if N < SAMPLES_PER_BLOCK_ROW * rows[0]:
+        raise YkgenError(f"too few samples for order {top}: {N} to estimate from, N4SID with {rows[0]} block rows "
+                         f"needs at least {SAMPLES_PER_BLOCK_ROW * rows[0]}; give a longer record or a lower "
+                         "--order/--max-order")
+    best = None
+    for i in rows:
+        m = _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough)
+        if best is None or min(m.aic.values()) < min(best.aic.values()):
+            best = m
+    return best
+
+
+def _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough):
+    N = u.shape[0]
     nf = NFourSID(pd.DataFrame({"u": u, "y": y}), output_columns=["y"], input_columns=["u"], num_block_rows=i)
     nf.subspace_identification()
     sv = np.diag(nf.R32_decomposition.eigenvalues).copy()
@@ -129,22 +147,23 @@ def n4sid(u, y, fs, order=None, max_order=40, block_rows=None, feedthrough=False
     aic, fits = {}, {}
     for n in candidates:
         nf.x_dim = n
-        ss, cov = nf._identify_state_space(Utils.reduce_decomposition(full, n))
+        ss, _ = nf._identify_state_space(Utils.reduce_decomposition(full, n))
         A, C = np.asarray(ss.a, float), np.asarray(ss.c, float).ravel()
         if not np.all(np.isfinite(A)) or not np.all(np.isfinite(C)):
             continue
         A, moved = _stabilized(A)
         B, x0, D, yhat = fit_bd(A, C, u, y, feedthrough)
         err = y - yhat
-        var = float(err @ err) / N
+        # below rounding every order fits alike: the floor lets the penalty pick the smallest
+        var = max(float(err @ err) / N, 1e-24 * float(y @ y) / N)
         p = 2 * n + (1 if feedthrough else 0)
         aic[n] = N * np.log(max(var, 1e-300)) + 2 * p
-        fits[n] = (A, B, C, D, cov, moved)
+        fits[n] = (A, B, C, D, moved)
     if not fits:
         raise YkgenError("N4SID found no usable model in the record (every candidate order failed)")
     best = min(aic, key=aic.get) if order is None else top
-    A, B, C, D, cov, moved = fits[best]
-    m = Model(A, B, C, D, 1.0 / fs, best, i, sv, aic, "aic" if order is None else "given", np.asarray(cov))
+    A, B, C, D, moved = fits[best]
+    m = Model(A, B, C, D, 1.0 / fs, best, i, sv, aic, "aic" if order is None else "given")
     if moved:
         m.notes.append(f"{moved} pole(s) on or outside the unit circle reflected inside (a stable structure has none)")
     return m
@@ -168,6 +187,6 @@ def reduce(model, order):
     bound = 2.0 * float(np.sum(hsv[order:]))
     r = Model(np.asarray(red.A), np.asarray(red.B).ravel(), np.asarray(red.C).ravel(),
               float(np.asarray(red.D).ravel()[0]), model.dt, order, model.block_rows, model.singular_values,
-              model.aic, model.chosen_by, model.noise_cov, list(model.notes))
+              model.aic, model.chosen_by, list(model.notes))
     r.notes.append(f"reduced from order {model.order} by balanced truncation (error bound {bound:.3g} in gain)")
     return r, bound, hsv

@@ -20,8 +20,7 @@ class Result:
     model: object             # estimate.Model (after any reduction)
     fit_percent: float        # held-out simulated-output fit
     fit_estimation_percent: float
-    tests: dict               # validate.residual_tests on the held-out part
-    predictor: bool           # the residuals are the noise model's predictor's (else simulation errors)
+    tests: dict               # validate.residual_tests of the held-out simulation errors
     frequency: dict           # validate.frequency_check on the whole record
     split: int                # first held-out sample
     reduction: dict = None    # {"from": n, "bound": b, "hsv": [...]}
@@ -55,13 +54,9 @@ def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, fe
         reduction = {"from": full, "bound": bound, "hsv": hsv.tolist()}
     fit_v, ysim = validate.fit_percent(m, u_v, y_v)
     fit_e, _ = validate.fit_percent(m, u_e, y_e)
-    e, predictor = validate.residuals(m, u_v, y_v)
-    # the predictor starts from x = 0 (the simulation from its least-squares x0): the first
-    # samples' errors are its start-up, not the model's
-    skip = min(len(e) // 10, 10 * m.order + 50)
-    tests = validate.residual_tests(e[skip:], u_v[skip:])
+    tests = validate.residual_tests(y_v - ysim, u_v)
     freq = validate.frequency_check(m, rec.u, rec.y, rec.fs)
-    return Result(path, rec, m, fit_v, fit_e, tests, predictor, freq, split, reduction, ysim, list(m.notes))
+    return Result(path, rec, m, fit_v, fit_e, tests, freq, split, reduction, ysim, list(m.notes))
 
 
 def summary(r):
@@ -86,12 +81,15 @@ def summary(r):
     lines += [f"  {n}" for n in r.notes if "reduced from" not in n]
     lines.append(f"  fit (normalized RMS, simulated output): {r.fit_percent:.1f} % on the held-out "
                  f"{100 * (rec.n - r.split) / rec.n:.0f} % of the record, {r.fit_estimation_percent:.1f} % on the rest")
-    kind = "one-step predictor" if r.predictor else "simulation (no usable noise model)"
-    lines.append(f"  residuals ({kind}), {100 * t['confidence']:g} % level: "
+    lines.append(f"  residuals (held-out simulation errors, std {np.std(rec.y[r.split:] - r.ysim):.3g}), "
+                 f"{100 * t['confidence']:g} % level: "
                  f"white {'yes' if t['white'] else 'no'} (p = {t['whiteness_p']:.2g}, "
                  f"{t['auto_outside_band']} of {t['lags']} lags outside the band), "
                  f"independent of the input {'yes' if t['independent'] else 'no'} (p = {t['independence_p']:.2g}, "
                  f"{t['cross_outside_band']} of {2 * t['lags'] + 1} lags outside)")
+    if not t["white"] and t["independent"]:
+        lines.append("  (coloured residuals independent of the input: the noise is not white, the dynamics are "
+                     "what the input explains)")
     if f["band_hz"]:
         lines.append(f"  frequency response against the H1 estimate where the coherence is >= {f['coherence_min']:g} "
                      f"({f['points']} points, {f['band_hz'][0]:.1f}-{f['band_hz'][1]:.1f} Hz): gain within "

@@ -3,10 +3,11 @@ ch. 16):
 
 - the simulated-output fit on held-out data, 100 (1 - |y - y_sim| / |y - mean y|) in percent
   (the normalized RMS fit of MATLAB's ``compare``), the initial state estimated on that data;
-- the residuals of the one-step-ahead predictor (the model with N4SID's noise model, its
-  Kalman gain from the innovation covariance) tested for whiteness and for independence from
-  past and future inputs, each at the 99 % level: the autocorrelation at lags 1..M against
-  the band +/-2.58/sqrt(N) and the portmanteau statistic N (N + 2) sum r(k)^2 / (N - k)
+- the residuals, the simulated output's errors on the held-out data (the model is an
+  output-error model: B and D are fitted on that error, and its noise model is white noise at
+  the output), tested for whiteness and for independence from past and future inputs, each at
+  the 99 % level: the autocorrelation at lags 1..M against the band +/-2.58/sqrt(N) and the
+  portmanteau statistic N (N + 2) sum r(k)^2 / (N - k)
   against chi-square(M); the input cross-correlation at lags -M..M with the statistic
   N r^T R_u^-1 r against chi-square(2M + 1) (R_u the input's normalized autocorrelation, so
   that a coloured input such as a chirp is accounted for);
@@ -37,43 +38,6 @@ def fit_percent(model, u, y):
     x0, *_ = np.linalg.lstsq(H / scale, y - y_b, rcond=None)
     ysim = y_b + H @ (x0 / scale)
     return 100.0 * (1.0 - np.linalg.norm(y - ysim) / np.linalg.norm(y - y.mean())), ysim
-
-
-def predictor_gain(model):
-    """The steady-state Kalman predictor gain of the innovations model, from N4SID's
-    covariance; None when that covariance does not give one."""
-    cov = model.noise_cov
-    n = model.order
-    if cov.shape != (n + 1, n + 1):
-        return None
-    R, S, Q = cov[:1, :1], cov[1:, :1], cov[1:, 1:]
-    try:
-        P = scipy.linalg.solve_discrete_are(model.A.T, model.C.reshape(-1, 1), Q, R, s=S)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    K = (model.A @ P @ model.C + S.ravel()) / float(model.C @ P @ model.C + R[0, 0])
-    if np.max(np.abs(np.linalg.eigvals(model.A - np.outer(K, model.C)))) >= 1.0:
-        return None
-    return K
-
-
-def residuals(model, u, y):
-    """One-step-ahead prediction errors (and whether the noise model gave them; without it
-    they are the simulation errors)."""
-    K = predictor_gain(model)
-    A, B, C, D = model.A, model.B, model.C, model.D
-    if K is None:
-        _, ysim = fit_percent(model, u, y)
-        return y - ysim, False
-    x = np.zeros(A.shape[0])
-    e = np.empty_like(y)
-    AK = A - np.outer(K, C)
-    BK = B - K * D
-    for k in range(y.shape[0]):
-        e[k] = y[k] - C @ x - D * u[k]
-        x = AK @ x + BK * u[k] + K * y[k]
-    # the predictor's start-up from x = 0 is not the model's error
-    return e, True
 
 
 def _xcorr(a, b, lags):
