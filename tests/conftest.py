@@ -1,12 +1,19 @@
-import fcntl
-import importlib.util
-import pickle
-from pathlib import Path
+import os
 
-import numpy as np
-import pytest
+# Two workers on two cores: a BLAS that also starts a thread per core only oversubscribes them
+# (the suite's matrices are small). Set before numpy loads; a value the caller set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from ykgen import design as D
+import fcntl  # noqa: E402
+import importlib.util  # noqa: E402
+import pickle  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from ykgen import design as D  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 rounding without noise, within a stated bound with it), records as they come off a bench
 (quantized, offset, drifting, coloured noise, a few clipped samples), the statistical tests
 themselves, the design file written, and every bad record refused with its reason."""
+import re
 import subprocess
 import sys
 
@@ -25,7 +26,7 @@ def _gain_error(model, G, f=F):
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_noise_free_record_gives_the_model_to_rounding(seed):
     G = random_stable(6, seed)
-    u = X.prbs(FS, 2.048, register=10)
+    u = X.prbs(FS, 2.048, register=10).u
     y = S.filter_ss(G, u)
     r = I.identify(records.Record(u, y, FS, "sim", "u", "y"), max_order=12)
     assert r.model.order == 6              # the true order, chosen by the criterion
@@ -35,7 +36,7 @@ def test_noise_free_record_gives_the_model_to_rounding(seed):
 
 def _noisy(G, seed, seconds=4.096, snr_db=40.0, coloured=False):
     rng = np.random.default_rng(seed)
-    u = X.prbs(FS, seconds, register=11)
+    u = X.prbs(FS, seconds, register=11).u
     y0 = S.filter_ss(G, u)
     v = rng.standard_normal(y0.size)
     if coloured:
@@ -85,7 +86,7 @@ def test_a_bench_record_quantized_offset_drifting_coloured_and_clipped(tmp_path)
 def test_residual_tests_accept_white_and_reject_what_is_not():
     rng = np.random.default_rng(3)
     N = 4000
-    chirp = X.chirp(FS, N / FS, 1.0, 900.0, periods=1)
+    chirp = X.chirp(FS, N / FS, 1.0, 900.0, periods=1).u
     white = rng.standard_normal(N)
     t = validate.residual_tests(white, chirp)
     assert t["white"] and t["independent"]          # a coloured input is accounted for
@@ -101,16 +102,16 @@ def test_residual_tests_accept_white_and_reject_what_is_not():
 def test_prbs_is_a_maximum_length_sequence():
     """One period of a 7-bit register: 127 samples, 64 ones and 63 zeros, and a two-valued
     periodic autocorrelation (1 at lag 0, -1/127 elsewhere)."""
-    s = X.prbs(FS, 127 / FS, register=7, amplitude=1.0)
+    s = X.prbs(FS, 127 / FS, register=7, amplitude=1.0).u
     assert s.size == 127 and np.sum(s > 0) == 64
     r = np.array([s @ np.roll(s, k) for k in range(127)]) / 127
     assert r[0] == 1.0 and np.allclose(r[1:], -1 / 127)
-    held = X.prbs(FS, 254 / FS, register=7, divider=2)
+    held = X.prbs(FS, 254 / FS, register=7, divider=2).u
     assert np.array_equal(held[0::2], s) and np.array_equal(held[1::2], s)
 
 
 def test_chirp_sweeps_its_band_twice():
-    c = X.chirp(FS, 10.0, 1.0, 1000.0, periods=2)
+    c = X.chirp(FS, 10.0, 1.0, 1000.0, periods=2).u
     half = c.size // 2
     assert np.array_equal(c[:half], c[half:])
     # the instantaneous frequency from the analytic signal at the start and the end of a sweep
@@ -156,7 +157,7 @@ def test_identify_writes_a_design_file_and_its_page(tmp_path, capsys):
 
 def test_identify_like_a_design_keeps_its_settings(tmp_path):
     G = D.load_design("strut").G
-    u = X.prbs(G.dt ** -1, 4.096, register=11)
+    u = X.prbs(G.dt ** -1, 4.096, register=11).u
     y = S.filter_ss(G, u) + 1e-4 * np.random.default_rng(0).standard_normal(u.size)
     np.savez(tmp_path / "s.npz", u=u, y=y, fs=1 / G.dt)
     out = tmp_path / "ident.toml"
@@ -280,3 +281,49 @@ def test_strut_from_its_chirp_experiment_designs_within_3_db(figure_source):
     sec = d["paths"]["secondary"]
     assert sec["fit_percent"] >= 90.0 and sec["white"] and sec["independent"]
     assert d["paths"]["primary"]["fit_percent"] >= 90.0
+
+
+def _compile_excitation(directory, name):
+    import importlib.util
+    import cffi
+    ffi = cffi.FFI()
+    ffi.cdef(f"typedef struct {{ uint32_t k; }} {name}_excite_t; void {name}_excite_init({name}_excite_t *s); "
+             f"float {name}_excite_next({name}_excite_t *s);")
+    mod = f"_ykx_{name}_{abs(hash(str(directory))) % 10 ** 8}"
+    ffi.set_source(mod, f'#include "{name}_excite.h"', sources=[str(directory / f"{name}_excite.c")],
+                   include_dirs=[str(directory)], extra_compile_args=["-std=c99", "-O2", "-Wall", "-Werror",
+                                                                     "-Wconversion", "-ffp-contract=off"])
+    so = ffi.compile(tmpdir=str(directory / "build"))
+    spec = importlib.util.spec_from_file_location(mod, so)
+    m = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(m)
+    return m.ffi, m.lib
+
+
+@pytest.mark.parametrize("signal", [["--signal", "prbs", "--register", "9", "--divider", "3"],
+                                    ["--signal", "chirp", "--periods", "2"],
+                                    ["--signal", "noise", "--band", "5", "400"]])
+def test_the_emitted_excitation_plays_the_records_input_bit_for_bit(tmp_path, signal):
+    rec, cdir = tmp_path / "r.npz", tmp_path / "exc"
+    assert main(["experiment", "strut", "-o", str(rec), "--seconds", "3", "--emit-c", str(cdir), *signal]) == 0
+    u = np.load(rec)["u"]
+    ffi, lib = _compile_excitation(cdir, "strut")
+    s = ffi.new("strut_excite_t *")
+    lib.strut_excite_init(s)
+    played = np.array([lib.strut_excite_next(s) for _ in range(u.size)], np.float32)
+    assert np.array_equal(played.view(np.uint32), u.astype(np.float32).view(np.uint32))
+    assert np.array_equal(u.astype(np.float32).astype(np.float64), u)   # the record holds float32 values
+    period = int(re.search(r"STRUT_EXCITE_PERIOD (\d+)u", (cdir / "strut_excite.h").read_text()).group(1))
+    if signal[1] == "noise":
+        assert period == u.size                  # one period: the whole record
+    else:
+        expect = (2 ** 9 - 1) * 3 if signal[1] == "prbs" else u.size // 2
+        assert period == expect and np.array_equal(played[:period], played[period:2 * period])
+
+
+def test_an_excitation_too_long_for_a_table_is_refused(tmp_path, capsys):
+    rec, cdir = tmp_path / "r.npz", tmp_path / "exc"
+    assert main(["experiment", "strut", "-o", str(rec), "--signal", "noise", "--seconds", "40",
+                 "--emit-c", str(cdir)]) == 2
+    assert "more than the 65536 a table" in capsys.readouterr().err
+    assert not rec.exists() and not cdir.exists()

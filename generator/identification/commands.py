@@ -67,6 +67,9 @@ def add_parsers(sub, command):
                                                                        "(default: 1)")
     e.add_argument("--band", type=float, nargs=2, metavar=("LO", "HI"), help="noise band in Hz (default: all)")
     e.add_argument("--seed", type=int, default=0, help="the noise excitation's seed (default: 0)")
+    e.add_argument("--emit-c", metavar="DIR",
+                   help="also write the excitation as C (NAME_excite.h, NAME_excite.c) to DIR, for the firmware to "
+                        "play on the bench: its samples are the record's input, bit for bit")
 
 
 def _finite(v, opt, positive=True):
@@ -145,14 +148,24 @@ def cmd_experiment(args):
     _check_record_target(args.output_file)
     for v, opt in ((args.seconds, "--seconds"), (args.amplitude, "--amplitude"), (args.f0, "--f0"), (args.f1, "--f1")):
         _finite(v, opt)
+    if args.emit_c:
+        from ..outputs import check_dir
+        check_dir(Path(args.emit_c), "experiment", "the excitation's C")
     d = load_design(args.design)
-    u = X.excitation(d, args.signal, args.seconds, args.amplitude, args.path, f0=args.f0, f1=args.f1, periods=args.periods,
-                     register=args.register, divider=args.divider, band=args.band, seed=args.seed)
-    u, y = X.run(d, u, args.path)
-    desc = (f"ykgen experiment {d.name}: {args.signal} on the {args.path} path, {u.size} samples at "
+    exc = X.excitation(d, args.signal, args.seconds, args.amplitude, args.path, f0=args.f0, f1=args.f1,
+                       periods=args.periods, register=args.register, divider=args.divider, band=args.band,
+                       seed=args.seed)
+    u, y = X.run(d, exc.u, args.path)
+    desc = (f"ykgen experiment {d.name}: {exc.description} on the {args.path} path, {u.size} samples at "
             f"{d.plant.fs:g} Hz")
+    files = []
+    if args.emit_c:
+        from ..emit import units
+        unit = units(d)["u"] if args.path == "secondary" else "source-units"
+        files = X.emit_c(exc, d.name, unit, args.emit_c)
     atomic_write(Path(args.output_file).resolve(), X.record_bytes(u, y, d.plant.fs, desc), args.output_file)
-    print(f"{desc}; input peak {abs(u).max():.4g}, output peak {abs(y).max():.4g}; wrote {args.output_file}")
+    print(f"{desc}; input peak {abs(u).max():.4g}, output peak {abs(y).max():.4g}; wrote {args.output_file}"
+          + (f" and {', '.join(files)} to {args.emit_c}" if files else ""))
     return 0
 
 

@@ -2,9 +2,10 @@
 band-limited noise) and its run on a design's plant, with the sensor noise and the
 converters of its simulation settings, written as a record that ``ykgen identify`` reads.
 
-On the bench the same excitation comes from the firmware (``excitation_c``): the record's
-input is then exactly what the firmware played."""
+On the bench the same excitation comes from the firmware (``emit_c``): the record's input is
+exactly what the emitted C plays, sample for sample and bit for bit."""
 import io
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
@@ -14,6 +15,43 @@ from ..errors import YkgenError
 SIGNALS = ("chirp", "prbs", "noise")
 #: PRBS register lengths offered: scipy's maximum-length sequences, one period at most 2^20 - 1
 REGISTER_RANGE = (2, 20)
+
+
+#: the most samples a table of the emitted C may hold (two bytes each)
+MAX_TABLE_SAMPLES = 65536
+INT16_MAX = 32767
+
+
+@dataclass
+class Excitation:
+    """One excitation: ``period``, the samples of one period exactly as the emitted C computes
+    them (float32 values), repeated to ``n`` samples; ``table`` the C's data (the PRBS's bits,
+    or 16-bit integers times ``scale``)."""
+    kind: str
+    fs: float
+    n: int
+    period: np.ndarray
+    description: str
+    table: np.ndarray
+    scale: np.float32           # the PRBS's amplitude, or the integers' scale
+    divider: int = 1
+    register: int = 0
+
+    @property
+    def u(self):
+        return np.resize(self.period, self.n).astype(np.float64)
+
+
+def _from_table(kind, fs, n, values, description):
+    """A period of ``values`` as 16-bit integers times a float32 scale: each sample one float32
+    product, as the C computes it."""
+    peak = float(np.max(np.abs(values)))
+    if peak == 0:
+        raise YkgenError(f"the {kind} is zero")
+    table = np.round(values / peak * INT16_MAX).astype(np.int16)
+    scale = np.float32(peak / INT16_MAX)
+    period = table.astype(np.float32) * scale
+    return Excitation(kind, fs, n, period, description, table, scale)
 
 
 def chirp(fs, seconds, f0=1.0, f1=None, amplitude=1.0, periods=2, method="logarithmic"):
@@ -31,8 +69,8 @@ def chirp(fs, seconds, f0=1.0, f1=None, amplitude=1.0, periods=2, method="logari
     if m < 16:
         raise YkgenError(f"--seconds {seconds:g} in {periods} periods is too short a sweep")
     t = np.arange(m) / fs
-    one = scipy.signal.chirp(t, f0, t[-1], f1, method=method, phi=-90.0)
-    return amplitude * np.resize(one, n)
+    one = amplitude * scipy.signal.chirp(t, f0, t[-1], f1, method=method, phi=-90.0)
+    return _from_table("chirp", fs, n, one, f"{method} chirp {f0:g}-{f1:g} Hz, {periods} sweeps of {m} samples")
 
 
 def prbs(fs, seconds, register=11, divider=1, amplitude=1.0):
@@ -45,9 +83,10 @@ def prbs(fs, seconds, register=11, divider=1, amplitude=1.0):
         raise YkgenError(f"--divider must be a positive integer, got {divider}")
     n = _samples(fs, seconds)
     bits = prbs_bits(int(register))
-    seq = np.repeat(bits, int(divider))
-    seq = np.tile(seq, -(-n // seq.size))[:n]
-    return amplitude * (2.0 * seq - 1.0)
+    a = np.float32(amplitude)
+    period = np.where(np.repeat(bits, int(divider)) > 0, a, -a).astype(np.float32)
+    return Excitation("prbs", fs, n, period, f"PRBS, {register}-bit register, divider {divider}",
+                      bits, a, int(divider), int(register))
 
 
 def prbs_bits(register):
@@ -65,7 +104,8 @@ def noise(fs, seconds, band=None, amplitude=1.0, seed=0):
         if not (0 < lo < hi < 0.5 * fs):
             raise YkgenError(f"--band needs 0 < low < high < fs/2 = {0.5 * fs:g} Hz, got {lo:g} {hi:g}")
         w = scipy.signal.sosfilt(scipy.signal.butter(4, [lo, hi], "bandpass", fs=fs, output="sos"), w)
-    return amplitude * w / w.std()
+    where = f", {band[0]:g}-{band[1]:g} Hz" if band is not None else ""
+    return _from_table("noise", fs, n, amplitude * w / w.std(), f"Gaussian noise{where}, seed {seed}")
 
 
 def _samples(fs, seconds):
@@ -119,9 +159,9 @@ def run(design, u, path="secondary", seed=None):
     sc = S.scenario(design, "case1")
     lsb_a, adc_fs, lsb_d, dac_fs = S._converters(sc)
     if path == "secondary":
-        if lsb_d:
-            u = np.clip(np.round(u / lsb_d) * lsb_d, -dac_fs, dac_fs - lsb_d)
-        y = S.filter_ss(pl.secondary, u)
+        # the record keeps the command the firmware computed; the plant gets it through the DAC
+        applied = np.clip(np.round(u / lsb_d) * lsb_d, -dac_fs, dac_fs - lsb_d) if lsb_d else u
+        y = S.filter_ss(pl.secondary, applied)
     elif path == "primary":
         if pl.primary is None:
             raise YkgenError(f"design '{design.name}' has no primary path to excite")
@@ -141,3 +181,36 @@ def record_bytes(u, y, fs, description):
     np.savez(buf, u=np.asarray(u, float), y=np.asarray(y, float), fs=np.float64(fs),
              ykgen_experiment=np.array(description))
     return buf.getvalue()
+
+
+def emit_c(exc, name, unit, outdir):
+    """``NAME_excite.h`` and ``NAME_excite.c`` into ``outdir`` (an output directory of ykgen's
+    own, as for generate): the excitation as the firmware plays it."""
+    from pathlib import Path
+    import jinja2
+    from importlib import resources
+    from .. import __version__
+    from ..emit import literal
+    from ..outputs import staged_dir
+    if exc.kind != "prbs" and exc.table.size > MAX_TABLE_SAMPLES:
+        raise YkgenError(f"the {exc.kind}'s period is {exc.table.size} samples, more than the {MAX_TABLE_SAMPLES} a "
+                         "table of the emitted C holds: use a PRBS, fewer --seconds, or more --periods")
+    env = jinja2.Environment(undefined=jinja2.StrictUndefined, keep_trailing_newline=True, trim_blocks=True,
+                             lstrip_blocks=True)
+    ctx = {"name": name, "NAME": name.upper(), "version": __version__, "description": exc.description,
+           "fs": f"{exc.fs:g}", "fs_literal": literal(np.float64(exc.fs), "float64"), "samples": exc.n,
+           "period": exc.period.size, "unit": unit, "kind": exc.kind, "divider": exc.divider,
+           "register": exc.register}
+    if exc.kind == "prbs":
+        packed = np.packbits(exc.table, bitorder="little")
+        ctx.update(table=[f"0x{b:02x}u" for b in packed], bits=exc.table.size, amplitude=literal(exc.scale, "float32"))
+    else:
+        ctx.update(table=[str(int(v)) for v in exc.table], scale=literal(exc.scale, "float32"))
+    files = {}
+    for tmpl, fname in (("excite.h.j2", f"{name}_excite.h"), ("excite.c.j2", f"{name}_excite.c")):
+        text = resources.files("ykgen.templates").joinpath(tmpl).read_text()
+        files[fname] = env.from_string(text).render(**ctx)
+    with staged_dir(Path(outdir), "experiment", "the excitation's C") as tmp:
+        for fname, text in files.items():
+            (tmp / fname).write_text(text)
+    return sorted(files)
