@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 import scipy.signal
-import control
 
 from .errors import YkgenError
 from .plant import StateSpace
@@ -119,7 +118,7 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # mode (the strut's rope pendulum) that the plain LQR leaves alone because it costs
         # nothing in the weighted output.
         a_r = _radius(regulator_time_constant_s, dt)
-        K, _, _ = control.dlqr(Atil / a_r, Btil.reshape(-1, 1) / a_r, Qx, np.array([[rho]]), method="scipy")
+        K = dlqr(Atil / a_r, Btil.reshape(-1, 1) / a_r, Qx, np.array([[rho]]))
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the LQR Riccati equation has no stabilizing solution ({e})") from None
     F = -np.asarray(K).ravel()
@@ -139,13 +138,42 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
         # every observer pole inside |z| = alpha, so that no observer transient outlives the
         # time constant, however weakly the mode shows in the measurement.
         alpha = _radius(observer_time_constant_s, dt)
-        Ls, _, _ = control.dlqe(Atil / alpha, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]), method="scipy")
+        Ls = dlqe(Atil / alpha, np.eye(N), Ctil.reshape(1, -1), W, np.array([[1.0]]))
         Lp = alpha * np.asarray(Ls).ravel()
     except (np.linalg.LinAlgError, ValueError) as e:
         raise YkgenError(f"the Kalman Riccati equation has no stabilizing solution ({e}); a pole "
                          "may be too close to the unit circle") from None
     weights = dict(rho=rho, Qn=Qn, Rn=1.0, gmax=gmax, alpha_regulator=a_r, alpha_observer=alpha)
     return Central(Atil, Btil, Ctil, F, Lp, n, ref, f_b, weights)
+
+
+# The Riccati equations are scipy's solve_discrete_are, called and finished exactly as
+# python-control 0.10's dlqr and dlqe do with method="scipy" (tests/test_central.py checks
+# the bits against them): importing python-control loads matplotlib, about a second of
+# every command, for two calls.
+
+def _dare_gain(A, B, Q, R, S=None):
+    """solve_discrete_are and the gain (B'XB + R)^-1 (B'XA + S'), on C-ordered copies of the
+    matrices (the memory layout decides the BLAS calls, and so the bits)."""
+    A, B, Q, R = (np.array(M, ndmin=2) for M in (A, B, Q, R))
+    if S is None:
+        X = scipy.linalg.solve_discrete_are(A, B, Q, R, e=None, s=None)
+        return scipy.linalg.solve(B.T @ X @ B + R, B.T @ X @ A)
+    S = np.array(S, ndmin=2)
+    X = scipy.linalg.solve_discrete_are(A, B, Q, R, e=None, s=S)
+    return scipy.linalg.solve(B.T @ X @ B + R, B.T @ X @ A + S.T)
+
+
+def dlqr(A, B, Q, R):
+    """The LQR gain K (u = -K x) of x+ = A x + B u for the cost x'Qx + u'Ru."""
+    A, B, Q, R = (np.array(M, ndmin=2, dtype=float) for M in (A, B, Q, R))
+    return _dare_gain(A, B, Q, R, np.zeros((Q.shape[0], R.shape[1])))
+
+
+def dlqe(A, G, C, QN, RN):
+    """The Kalman predictor gain L of x+ = A x + G w, y = C x + v, E ww' = QN, E vv' = RN."""
+    A, G, C, QN, RN = (np.array(M, ndmin=2, dtype=float) for M in (A, G, C, QN, RN))
+    return _dare_gain(A.T, C.T, G @ QN @ G.T, RN).T
 
 
 def _output_variance(A, B, C):

@@ -180,9 +180,10 @@ def from_ss(A, B, C, D=0.0, dt=None, what="model", file=None, delay=False):
     return check_model(StateSpace(A, B, C, float(dt)), what, file)
 
 
-#: The largest model order ykgen designs for: the design's frequency-domain sums grow with the
-#: cube of the order, 13 s at order 64 and 68 s at 120 (benchmarks/bench_order.py).
-MAX_ORDER = 64
+#: The largest model order ykgen designs for: the design and the C grow with the order (the
+#: regulator's state and work per sample linearly in the modal realization, the design's
+#: eigendecompositions with its cube); benchmarks/bench_order.py times the commands up to it.
+MAX_ORDER = 128
 #: Coefficients and the peak gain of a model stay within 1e+/-MAX_EXPONENT, so that the
 #: design's products (squares of gains in the LQR weight, Gramians) cannot overflow float64.
 MAX_EXPONENT = 100

@@ -165,8 +165,10 @@ def _interconnection_response(G, central, A, B, C, z):
     c1, c2 = Ct[:, :n] @ V1, Ct[:, n:] @ V2
     d1 = 1.0 / (z[:, None] - l1[None, :])
     d2 = 1.0 / (z[:, None] - l2[None, :])
-    out = (np.einsum("pn,fn,nm->fpm", c1, d1, b1) + np.einsum("pk,fk,km->fpm", c2, d2, b2)
-           + np.einsum("pn,fn,nk,fk,km->fpm", c1, d1, M, d2, b2, optimize=True))
+    # three batched products (BLAS) rather than einsum, whose contraction of the cross term
+    # was 25 to 50 times slower at orders 50 to 128
+    cd1 = c1[None, :, :] * d1[:, None, :]            # (f, p, n)
+    out = cd1 @ b1 + (c2[None, :, :] * d2[:, None, :]) @ b2 + ((cd1 @ M) * d2[:, None, :]) @ b2
     return checked_response(out, direct, z)
 
 

@@ -1,8 +1,9 @@
 """LQR and Kalman gains against an independent Riccati solution (scipy), and the predictor form."""
 import numpy as np
+import pytest
 import scipy.linalg
 
-from ykgen import youla
+from ykgen import design as D, youla
 
 
 def test_lqr_gain_matches_independent_riccati(strut):
@@ -76,3 +77,27 @@ def test_lqg_shapes_the_loop_near_the_natural_frequency(strut):
     c = strut.central
     T11 = youla.t_blocks(strut.G, c, [c.ref_frequency_hz])[0][0]
     assert 20 * np.log10(abs(T11)) < -3.0  # the paper's Fig. 12: attenuation at the suspension mode
+
+
+@pytest.mark.parametrize("spec", ["strut", "gipsa"])
+def test_riccati_gains_are_python_controls_to_the_bit(spec):
+    """central.dlqr and dlqe finish scipy's DARE as python-control's dlqr and dlqe do with
+    method="scipy" (the design's coefficients, and their hash, must not move): compared as
+    bits on the design's own augmented plant, and on a random one."""
+    import control
+    from ykgen import central as C
+    d = D.load_design(spec)
+    c = d.central
+    rng = np.random.default_rng(7)
+    cases = [(c.Atil, c.Btil.reshape(-1, 1), c.Ctil.reshape(1, -1))]
+    n = 6
+    A = np.diag(rng.uniform(-0.9, 0.9, n)) + 0.05 * rng.standard_normal((n, n))
+    cases.append((A, rng.standard_normal((n, 1)), rng.standard_normal((1, n))))
+    for A, B, Cm in cases:
+        N = A.shape[0]
+        Q, R = Cm.T @ Cm, np.array([[0.3]])
+        K, _, _ = control.dlqr(A, B, Q, R, method="scipy")
+        assert np.asarray(K).tobytes() == C.dlqr(A, B, Q, R).tobytes()
+        W = np.diag(rng.uniform(0.1, 1.0, N))
+        L, _, _ = control.dlqe(A, np.eye(N), Cm, W, np.array([[1.0]]), method="scipy")
+        assert np.asarray(L).tobytes() == C.dlqe(A, np.eye(N), Cm, W, np.array([[1.0]])).tobytes()
