@@ -119,6 +119,7 @@ SOURCES = {
     "hinf-gipsa": lambda: _hinf("gipsa"),
     "size-strut": lambda: _cli(["size", "strut", "--clock-hz", "168e6", "--seconds", "0.2"]
                                + [a for t in SIZE_TARGETS for a in ("--target", t)]),
+    "size-fit": lambda: _cli(["size", "strut", "--target", "cortex-m4f", "--fit-orders", "--seconds", "0.05"]),
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1", "--seconds", "2"]),
     "spec-gipsa": lambda: _spec("gipsa"),
     "identify-strut": _identify,

@@ -271,7 +271,8 @@ def cmd_size(args):
         ov = dict(_design_overrides(args))
         ov["realization.kind"] = "dense"
         jobs.append((load_design(args.design, ov), targets[0]))
-    rows = sizing.size_many(jobs, args.clock_hz, args.scenario, args.seconds, args.toolchain, args.fraction)
+    rows = sizing.size_many(jobs, args.clock_hz, args.scenario, args.seconds, args.toolchain, args.fraction,
+                            args.fit_orders)
     compare = None
     if len(rows) > len(targets):
         compare = rows.pop()
@@ -429,6 +430,9 @@ def build_parser():
     z.add_argument("--fraction", type=float, default=0.5, metavar="F",
                    help="the fraction of the sampling period the regulator may take, for the largest model order "
                         "that fits (default: 0.5; in (0, 1])")
+    z.add_argument("--fit-orders", action="store_true",
+                   help="also measure the cycles with plants of 16 and 48 more states (the design's settings, random "
+                        "plants) and give the largest order that fits in --fraction of the period from the fit")
     z.add_argument("--budget-cycles", type=float, metavar="N",
                    help="fail (exit 1) when the worst sample takes more cycles than N")
     z.add_argument("--budget-flash", type=float, metavar="BYTES", help="fail when the flash exceeds BYTES")

@@ -15,20 +15,101 @@ from .targets import build_image, profile
 from .verify import Lockstep, Report, _dims
 
 
-def _flops_at_order(coeffs, N, NT):
-    """The designed flop count with the observer and T12 resized to orders N and NT (modal:
-    pairs only), the rest unchanged; for the largest order that fits."""
-    c = copy.deepcopy(coeffs)
-    for key, n in (("observer", N), ("t12", NT)):
-        c[key] = {"kind": c[key]["kind"], "n_pairs": n // 2, "n_real": n % 2, "n_dense": 0,
-                  "A": np.zeros((n, n))}
-    c["obs_C"] = np.zeros(N)
-    c["t12_C"] = np.zeros(NT)
-    return emit.flop_count(c)
+#: the plant orders added to the design's own for the fit of cycles against the order
+PROBE_STEPS = (16, 48)
+PROBE_SAMPLES = 20
+
+
+def _probe_design(design, order, precision):
+    """The design's settings on a random stable plant of ``order`` (a probe for the cycles at
+    that order); None if no seed of a few gives a design."""
+    from .design import build
+    from .plant import Plant, random_stable
+    for seed in range(5):
+        G = random_stable(order, seed=1000 + order + seed, dt=design.plant.dt)
+        cfg = copy.deepcopy(design.config)
+        cfg["precision"] = precision
+        cfg.setdefault("realization", {})["kind"] = design.realization
+        try:
+            d = build(cfg, plant=Plant("probe", G, None))
+            coefficients(d)
+            return d
+        except Exception:  # noqa: BLE001  (a random plant the design refuses: the next seed)
+            continue
+    return None
+
+
+def _cycles_at(design, p, toolchain, tmp):
+    """Max estimated cycles per sample of ``design`` on profile ``p`` over PROBE_SAMPLES samples
+    of random measurements, and its order n."""
+    from .emulate import Emulator, TargetRegulator
+    gen = Path(tmp) / f"probe{design.G.n}"
+    emit.generate(design, gen, p.precision)
+    files = emit.render(design, p.precision)
+    dm = _dims(files[f"{design.name}.h"], design.name.upper())
+    elf = build_image(p, gen, design.name, tmp, toolchain)
+    treg = TargetRegulator(Emulator(elf, p), design.name, p.precision, dm,
+                           verify.delay_length(coefficients(design)["basis"]))
+    rng = np.random.default_rng(0)
+    for y in 0.05 * rng.standard_normal(PROBE_SAMPLES):
+        treg.update(y)      # and the command it prepares, as the firmware reads it
+    cyc = np.array(treg.update_cycles) + np.array(treg.output_cycles)
+    return dm["NT"], float(cyc.max())
+
+
+def largest_order(design, p, toolchain, budget, fraction, n0, c0):
+    """The largest plant order whose cycles fit in ``fraction`` of the period, measured: a
+    first guess from a least-squares fit of the cycles at the design's order and at
+    PROBE_STEPS more (a line for the modal realization, whose work grows linearly with the
+    order; a parabola for the dense one), then probes at that order and around it until the
+    largest order that fits and the next one that does not are both measured. Returns (that
+    order, capped at the order bound, and every measured (order, cycles) point)."""
+    from .plant import MAX_ORDER
+    limit = fraction * budget
+    pts = {n0: c0}
+    with tempfile.TemporaryDirectory(prefix="ykgen-probe-") as tmp:
+        def cycles(order):
+            """Cycles at plant order ``order`` (None when no probe designs there)."""
+            if order not in pts:
+                pd = _probe_design(design, order, p.precision)
+                pts[order] = None if pd is None else _cycles_at(pd, p, toolchain, tmp)[1]
+            return pts[order]
+
+        for step in PROBE_STEPS:
+            cycles(design.G.n + step)
+        known = sorted((n, c) for n, c in pts.items() if c is not None)
+        if c0 > limit:
+            return 0, known
+        x, yv = np.array([q[0] for q in known], float), np.array([q[1] for q in known])
+        coef = np.polyfit(x, yv, 2 if design.realization == "dense" and len(known) >= 3 else 1)
+        guess = max([n for n in range(1, MAX_ORDER + 1) if np.polyval(coef, n) <= limit] or [design.G.n])
+        # bracket: lo fits, hi does not (or is past the bound), then bisect between them
+        lo, hi = design.G.n, None
+        n = max(min(guess, MAX_ORDER), lo)
+        step = 4
+        while hi is None:
+            c = cycles(n)
+            if c is not None and c <= limit:
+                lo = n
+                if n >= MAX_ORDER:
+                    break
+                n = min(n + step, MAX_ORDER)
+            else:
+                hi = n
+                n = max(lo, n - step)
+            step *= 2
+        while hi is not None and hi - lo > 1:
+            mid = (lo + hi) // 2
+            c = cycles(mid)
+            if c is not None and c <= limit:
+                lo = mid
+            else:
+                hi = mid
+    return lo, sorted((n, c) for n, c in pts.items() if c is not None)
 
 
 def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolchain="zig",
-                fraction=0.5):
+                fraction=0.5, fit_orders=False):
     p = profile(target)
     d = design
     if d.precision != p.precision:
@@ -83,15 +164,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
     budget = clock_hz / d.plant.fs
     flops = emit.flop_count(c)
     N, NT = dm["N"], dm["NT"]
-    cpf = float(np.max(cyc)) / flops
-    nb = N - NT
-    fits = NT
-    while cpf * _flops_at_order(c, fits + 1 + nb, fits + 1) <= fraction * budget and fits < 2000:
-        fits += 1
-    if cpf * _flops_at_order(c, NT + nb, NT) > fraction * budget:
-        fits = 0
-        while cpf * _flops_at_order(c, fits + 1 + nb, fits + 1) <= fraction * budget:
-            fits += 1
+    fits, probes = (largest_order(d, p, toolchain, budget, fraction, NT, float(np.max(cyc))) if fit_orders
+                    else (None, []))
     return {
         "target": target, "description": p.description, "precision": p.precision, "toolchain": toolchain,
         "clock_hz": clock_hz, "sample_rate_hz": d.plant.fs, "order_n": NT, "order_N": N,
@@ -105,7 +179,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         "cycles_estimate": {"median": float(np.median(cyc)), "max": int(cyc.max()), "model": p.cycle_source},
         "period_fraction": float(cyc.max() / budget),
         "flops": int(flops), "instructions_per_flop": float(tot.max() / flops),
-        "largest_order_n": int(fits), "largest_order_fraction": fraction,
+        "largest_order_n": fits, "largest_order_fraction": fraction,
+        "largest_order_points": [[int(a), float(b)] for a, b in probes],
         "fp_instructions_executed": int(emu.fp_instructions), "fp_instructions_in_text": int(fp_static),
         "mnemonics": mnemonics,
         "bit_exact": rep.ok, "values_compared": rep.values,
@@ -118,18 +193,26 @@ def _size_job(args):
     return size_target(*args)
 
 
-def size_many(jobs, clock_hz, scenario, seconds, toolchain, fraction):
+def size_many(jobs, clock_hz, scenario, seconds, toolchain, fraction, fit_orders=False):
     """size_target for each (design, target), in parallel processes when the machine has more
     than one core (each job compiles, emulates and runs the reference on its own); the rows come
     back in the order of ``jobs``, and the first error is raised as it would be in sequence."""
     import os
-    args = [(d, t, clock_hz, scenario, seconds, toolchain, fraction) for d, t in jobs]
+    args = [(d, t, clock_hz, scenario, seconds, toolchain, fraction, fit_orders) for d, t in jobs]
     workers = min(len(args), os.cpu_count() or 1)
     if workers <= 1:
         return [_size_job(a) for a in args]
     from concurrent.futures import ProcessPoolExecutor
     with ProcessPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(_size_job, args))
+
+
+def _largest(r):
+    from .plant import MAX_ORDER
+    n = r["largest_order_n"]
+    if n is None:
+        return "-"
+    return f">= {n}" if n >= MAX_ORDER else str(n)
 
 
 def markdown(rows):
@@ -143,6 +226,6 @@ def markdown(rows):
             f"{r['library_bytes']}) | {r['ram_bytes']} B | {r['stack_static_bytes']} / {r['stack_measured_bytes']} B | "
             f"{i['min']} / {i['median']:.0f} / {i['max']} ({i['update_max']} + {i['output_max']}) | "
             f"{r['cycles_estimate']['max']} | {100 * r['period_fraction']:.2f} % | {r['flops']} | "
-            f"{r['instructions_per_flop']:.2f} | {r['largest_order_n']} | "
+            f"{r['instructions_per_flop']:.2f} | {_largest(r)} | "
             f"{'yes' if r['bit_exact'] else 'NO'} ({r['values_compared']} values) |")
     return "\n".join(lines)

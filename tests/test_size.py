@@ -103,3 +103,23 @@ def test_missing_gnu_toolchain_names_the_package(monkeypatch):
         targets.compiler_command(targets.profile("cortex-m4f"), "gnu")
     with pytest.raises(YkgenError, match="gcc-riscv64-unknown-elf"):
         targets.compiler_command(targets.profile("rv32imf"), "gnu")
+
+
+def test_largest_order_holds_when_measured_there(figure_source):
+    """The largest order that fits (the dense realization on the M4F, whose work grows with
+    the square of the order), checked by emulating a plant of that order and one of a few
+    more states: the first within the period's fraction, the second over it."""
+    import copy
+    import tempfile
+    _, doc = figure_source("size-fit")
+    row = doc["dense_comparison"]
+    n = row["largest_order_n"]
+    assert n is not None and 11 < n < 59
+    d = copy.copy(D.load_design("strut"))
+    d.realization = "dense"
+    p = targets.profile("cortex-m4f")
+    limit = row["largest_order_fraction"] * row["clock_hz"] / row["sample_rate_hz"]
+    with tempfile.TemporaryDirectory() as tmp:
+        _, at = sizing._cycles_at(sizing._probe_design(d, n, "float32"), p, "zig", tmp)
+        _, beyond = sizing._cycles_at(sizing._probe_design(d, n + 1, "float32"), p, "zig", tmp)
+    assert at <= limit and beyond > limit, (n, at, beyond, limit)
