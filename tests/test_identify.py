@@ -327,3 +327,35 @@ def test_an_excitation_too_long_for_a_table_is_refused(tmp_path, capsys):
                  "--emit-c", str(cdir)]) == 2
     assert "more than the 65536 a table" in capsys.readouterr().err
     assert not rec.exists() and not cdir.exists()
+
+
+@pytest.mark.parametrize("args,phrase", [
+    (["--seconds", "-1"], "--seconds must be positive"),
+    (["--seconds", "0.001"], "too short for a record"),
+    (["--signal", "prbs", "--register", "30"], "--register must be an integer from 2 to 20"),
+    (["--signal", "prbs", "--divider", "0"], "--divider must be a positive integer"),
+    (["--signal", "noise", "--band", "500", "100"], "--band needs 0 < low < high"),
+    (["--f0", "900", "--f1", "100"], "the chirp needs 0 < f0 < f1"),
+    (["--amplitude", "nan"], "--amplitude must be positive and finite"),
+    (["--periods", "0"], "--periods must be a positive integer"),
+])
+def test_bad_experiment_options_exit_2_and_write_nothing(tmp_path, capsys, args, phrase):
+    out = tmp_path / "r.npz"
+    assert main(["experiment", "strut", "-o", str(out), "--emit-c", str(tmp_path / "c"), *args]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and phrase in lines[0], lines
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,phrase", [
+    (["--order", "0"], "--order must be at least 1"), (["--max-order", "0"], "--max-order must be at least 1"),
+    (["--holdout", "1.5"], "--holdout must be between 0 and 1"), (["--name", "9x"], "--name"),
+    (["--like", "nosuchdesign.toml"], "--like: cannot read"), (["--reduce", "50", "--order", "6"], "--reduce 50 is not below"),
+])
+def test_bad_identify_options_exit_2_and_write_nothing(tmp_path, capsys, args, phrase):
+    rec = _record(tmp_path)
+    out = tmp_path / "o.toml"
+    assert main(["identify", str(rec), "-o", str(out), *args]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and phrase in lines[0], lines
+    assert not out.exists()
