@@ -123,6 +123,7 @@ SOURCES = {
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1", "--seconds", "2"]),
     "spec-gipsa": lambda: _spec("gipsa"),
     "identify-strut": _identify,
+    "robustness-strut": lambda: _cli(["robustness", "strut", "--engine", "c"]),
 }
 
 

@@ -86,6 +86,30 @@ def cmd_simulate(args):
     return 0
 
 
+def cmd_robustness(args):
+    from .design import load_design
+    from . import mismatch
+    from .verify import compiled
+    _check_json(args.json, "robustness")
+    if args.plot:
+        from .outputs import check_file
+        if not args.plot.endswith(".png"):
+            raise YkgenError(f"--plot: '{args.plot}' must be a .png file")
+        check_file(args.plot, "robustness", "a plot")
+        if Path(args.plot).exists():
+            raise YkgenError(f"cannot write '{args.plot}': it exists; give a new file name")
+    d = load_design(args.design, _overrides(args))
+    rows, n_theta = mismatch.robustness_map(d, compiled(d) if args.engine == "c" else None)
+    print(f"design {d.name}: the loop on a true plant that differs from the model; 'frozen' is the worst of the "
+          f"{n_theta} theta values the adaptation reaches on case one and case two (no supervisor)")
+    print(mismatch.markdown(rows))
+    if args.plot:
+        mismatch.plot(rows, args.plot)
+    if args.json:
+        _write_json(args.json, "robustness", {"design": d.name, "thetas": n_theta, "rows": rows})
+    return 0
+
+
 def _format_metrics(d, m):
     lines = [f"scenario {m['scenario']} ({d.plant.name}, {d.precision}, noise std {m['noise_std']:g}):"]
     lines.append("  | tones (Hz) | sigma off | sigma on | 20 lg(On/Off) | min tone suppression | "
@@ -383,6 +407,13 @@ def build_parser():
                    help="what runs the regulator: the Python reference (default), or the generated C compiled "
                         "on this host, which gives the same bits (ykgen verify checks them) many times faster")
     _json_arg(s, "the metrics")
+    s = _command(sub, "robustness", cmd_robustness,
+                 "map where the loop holds on true plants that differ from the design model")
+    _design_args(s)
+    s.add_argument("--engine", choices=("reference", "c"), default="reference",
+                   help="what runs the regulator for the theta values reached (as for simulate)")
+    s.add_argument("--plot", metavar="FILE", help="also plot the map to FILE (a new .png)")
+    _json_arg(s, "the map")
     g = _command(sub, "generate", cmd_generate, "emit the C99 regulator (NAME.h, NAME.c, ykrt.h, NAME.json, ...)")
     _design_args(g, prefix=True)
     g.add_argument("-o", "--output", required=True, metavar="DIR",

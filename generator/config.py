@@ -246,11 +246,18 @@ SCHEMA = {
         "seed": (_num(0, 2 ** 32 - 1, integer=True), 1),
         "plant_frequency_scale": (_num(0.1, 10), 1.0),
         "plant_damping_scale": (_num(0.1, 10), 1.0),
+        "plant_gain_scale": (_num(0.1, 10), 1.0),
+        "plant_extra_delay": (_num(0, 100, integer=True), 0),
+        "plant_extra_mode_hz": (_num(0, 1e9), 0.0),
+        "plant_extra_mode_damping": (_num(1e-4, 0.999), 0.02),
+        "plant_extra_mode_gain": (_num(0, 100), 0.3),
     },
 }
+#: the true plant's mismatch keys, in [simulation] and in each scenario
+MISMATCH_KEYS = ("plant_frequency_scale", "plant_damping_scale", "plant_gain_scale", "plant_extra_delay",
+                 "plant_extra_mode_hz", "plant_extra_mode_damping", "plant_extra_mode_gain")
 
-SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std", "faults",
-                 "plant_frequency_scale", "plant_damping_scale"}
+SCENARIO_KEYS = {"duration_s", "segments", "settle_s", "amplitude", "noise_std", "faults", *MISMATCH_KEYS}
 FAULT_KEYS = {"kind": True, "start_s": True, "duration_s": True, "value": False, "period": False}
 FAULT_KINDS = ("nan", "stuck", "spike", "burst", "silence")
 
@@ -309,9 +316,9 @@ def validate(raw, file=None):
             for k in ("amplitude", "noise_std"):
                 if k in s:
                     _num(0, MAX_SIGNAL)(s[k], f"{key}.{k}")
-            for k in ("plant_frequency_scale", "plant_damping_scale"):
+            for k in MISMATCH_KEYS:
                 if k in s:
-                    _num(0.1, 10)(s[k], f"{key}.{k}")
+                    SCHEMA["simulation"][k][0](s[k], f"{key}.{k}")
             s = dict(s)
             s["faults"] = _faults(s.get("faults", []), file, f"{key}.faults")
             n_seg = len(segs)

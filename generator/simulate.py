@@ -20,10 +20,12 @@ Metric definitions (docs/simulation.md):
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 
+from .config import MISMATCH_KEYS
 from .errors import YkgenError, did_you_mean
-from .plant import perturbed
+from .plant import StateSpace, perturbed
 from .reference import Regulator
 
 
@@ -46,6 +48,9 @@ class Scenario:
     faults: list = field(default_factory=list)
     twin_segments: bool = False   # judge each change against a run that had the new tones all along
     plant_damping_scale: float = 1.0
+    # the secondary path's other mismatches (config.MISMATCH_KEYS): gain_scale, extra_delay,
+    # extra_mode_hz (0: none), extra_mode_damping, extra_mode_gain
+    mismatch: dict = field(default_factory=dict)
 
     @property
     def duration_s(self):
@@ -153,6 +158,7 @@ def scenario(design, name):
         twins = False
         scale = float(u.get("plant_frequency_scale", s["plant_frequency_scale"]))
         damping = float(u.get("plant_damping_scale", s["plant_damping_scale"]))
+        mismatch = {k[len("plant_"):]: u.get(k, s[k]) for k in MISMATCH_KEYS[2:]}
     elif name in BUILTIN:
         segs, seg_s, desc = BUILTIN[name]
         amp, noise, settle = s["tone_amplitude"], s["noise_std"], 2.0
@@ -170,8 +176,14 @@ def scenario(design, name):
     else:
         known = scenario_names(design, True) + ["faults"]
         raise YkgenError(f"unknown scenario '{name}'{did_you_mean(name, known)}; known: {', '.join(known)}")
+    if name not in user:
+        mismatch = {k[len("plant_"):]: s[k] for k in MISMATCH_KEYS[2:]}
     nyq = 0.5 * design.plant.fs
     where = dict(file=design.source or None, key=f"scenarios.{name}") if name in user else {}
+    if mismatch["extra_mode_hz"] >= nyq:
+        key = f"scenarios.{name}.plant_extra_mode_hz" if name in user else "simulation.plant_extra_mode_hz"
+        raise YkgenError(f"{key}: the unmodelled mode at {mismatch['extra_mode_hz']:g} Hz is at or above the Nyquist "
+                         f"frequency {nyq:g} Hz", file=design.source or None)
     for seg in segs:
         for f in seg:
             if f >= nyq:
@@ -191,12 +203,47 @@ def scenario(design, name):
                              f"scenario's end ({seg_s * len(segs):g} s)")
     return Scenario(name, segs, seg_s, amp, s["amplitude_at"], noise, settle, s["seed"],
                     s["adc_bits"], s["adc_full_scale"], s["dac_bits"], s["dac_full_scale"],
-                    scale, desc, faults, twins, damping)
+                    scale, desc, faults, twins, damping, mismatch)
 
 
 def true_plant(design):
     """The plant the runs simulate: the design's own, or the one ``on_plant`` set."""
     return getattr(design, "true_plant", None) or design.plant
+
+
+def true_secondary(design, sc):
+    """The secondary path a run of ``sc`` simulates: the true plant's (``true_plant``) with
+    its modes' frequencies and dampings scaled (plant.perturbed), its gain scaled, an extra
+    delay of whole samples at its input, and an unmodelled lightly damped mode in parallel
+    whose peak gain is ``extra_mode_gain`` times the path's own peak gain."""
+    G = perturbed(true_plant(design).secondary, sc.plant_frequency_scale, sc.plant_damping_scale)
+    mm = sc.mismatch or {}
+    A, B, C = G.A, G.B, G.C
+    if mm.get("extra_mode_hz", 0.0) > 0.0:
+        f = np.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, 2000)
+        peak = float(np.max(np.abs(G.freqresp(f))))
+        wn, zeta = 2 * np.pi * mm["extra_mode_hz"], mm["extra_mode_damping"]
+        z = np.exp(complex(-zeta * wn, wn * np.sqrt(1 - zeta ** 2)) * G.dt)
+        Am = np.array([[z.real, z.imag], [-z.imag, z.real]])
+        Bm, Cm = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+        mode = StateSpace(Am, Bm, Cm, G.dt)
+        Cm = Cm * mm["extra_mode_gain"] * peak / abs(mode.freqresp([mm["extra_mode_hz"]])[0])
+        A = scipy.linalg.block_diag(A, Am)
+        B, C = np.concatenate([B, Bm]), np.concatenate([C, Cm])
+    if mm.get("gain_scale", 1.0) != 1.0:
+        C = C * mm["gain_scale"]
+    d = int(mm.get("extra_delay", 0))
+    if d:
+        # u -> d shift registers -> the plant: x_d(k+1) = [u(k), x_d(k)[:-1]]
+        n = A.shape[0]
+        Ad = np.zeros((n + d, n + d))
+        Ad[:n, :n] = A
+        Ad[:n, n + d - 1] = B
+        Ad[n + 1:, n:n + d - 1] = np.eye(d - 1)
+        Bd = np.zeros(n + d)
+        Bd[n] = 1.0
+        A, B, C = Ad, Bd, np.concatenate([C, np.zeros(d)])
+    return StateSpace(A, B, C, G.dt) if (A is not G.A or C is not G.C) else G
 
 
 def on_plant(design, plant, what="the true plant"):
@@ -281,8 +328,7 @@ def _inputs(design, sc):
         elif f.kind == "silence":
             wd[a:b] = 0.0
     sensor = [(f, a, b) for f, a, b in windows if f.kind in ("nan", "stuck", "spike")]
-    G = perturbed(true_plant(design).secondary, sc.plant_frequency_scale, sc.plant_damping_scale)
-    return wd, noise, sensor, G
+    return wd, noise, sensor, true_secondary(design, sc)
 
 
 def _converters(sc):

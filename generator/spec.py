@@ -9,7 +9,7 @@ import numpy as np
 from . import simulate as S, youla
 from .design import coefficients
 from .reference import Regulator
-from .plant import perturbed
+
 
 SUPPRESSION_DB = 40.0
 AMPLIFICATION_LIMIT_DB = {1: 6.0, 2: 7.0, 3: 9.0}
@@ -60,7 +60,7 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     simulated = bool(np.all(np.isfinite(r.e[-n:]))
                      and np.std(r.e[-n:]) < np.std(r.e_off[-n:])
                      and reg.n_saturated == mark["saturated"])
-    G = perturbed(S.true_plant(design).secondary, sc.plant_frequency_scale, sc.plant_damping_scale)
+    G = S.true_secondary(design, sc)
     every = max(1, int(round(FROZEN_EVERY_S * r.fs)))
     radius = max(youla.frozen_loop_radius(G, design.central, design.basis, design.Fz,
                                           np.asarray(r.theta[k], float))

@@ -149,3 +149,36 @@ def test_engine_c_gives_the_references_metrics(tmp_path, precision):
         docs.append(json.loads(out.read_text()))
     assert docs[0]["scenarios"][0]["recovery"], "the fault must be in the run"
     assert docs[0] == docs[1]
+
+
+def test_the_true_secondary_paths_mismatches_are_what_they_say(strut):
+    """Each mismatch of the true secondary path against its own definition: the gain scaled,
+    the response delayed by whole samples (times z^-d exactly), an unmodelled mode whose added
+    response at its own frequency has the stated share of the path's peak gain; and none of
+    them by default (the design's own model, the same object)."""
+    sc = S.scenario(strut, "case1")
+    G0 = S.true_secondary(strut, sc)
+    assert G0 is strut.plant.secondary
+    f = np.array([20.0, 60.0, 300.0, 700.0])
+    z = np.exp(2j * np.pi * f * strut.G.dt)
+    m = copy.copy(sc)
+    m.mismatch = dict(sc.mismatch, gain_scale=1.7, extra_delay=3)
+    np.testing.assert_allclose(S.true_secondary(strut, m).freqresp(f), 1.7 * G0.freqresp(f) * z ** -3, rtol=1e-10)
+    m.mismatch = dict(sc.mismatch, extra_mode_hz=300.0, extra_mode_damping=0.01, extra_mode_gain=0.5)
+    peak = np.max(np.abs(G0.freqresp(np.geomspace(2.0, 999.0, 2000))))
+    added = S.true_secondary(strut, m).freqresp([300.0])[0] - G0.freqresp([300.0])[0]
+    assert abs(abs(added) / peak - 0.5) < 0.01   # the peak read on a log grid
+
+
+def test_mismatch_keys_per_scenario_and_their_checks(tmp_path):
+    from ykgen.errors import YkgenError
+    f = tmp_path / "m.toml"
+    f.write_text(D.example_text("strut") + "\n[scenarios.late]\nsegments = [[35.0]]\nduration_s = 0.5\n"
+                 "plant_extra_delay = 2\nplant_gain_scale = 0.8\n")
+    d = D.load_design(str(f))
+    assert S.scenario(d, "late").mismatch["extra_delay"] == 2 and S.scenario(d, "case1").mismatch["extra_delay"] == 0
+    assert S.true_secondary(d, S.scenario(d, "late")).n == d.G.n + 2
+    with pytest.raises(YkgenError, match="plant_extra_mode_hz: the unmodelled mode at 1500 Hz"):
+        S.scenario(D.load_design("strut", {"simulation.plant_extra_mode_hz": 1500.0}), "case1")
+    with pytest.raises(YkgenError, match="plant_extra_delay"):
+        D.load_design("strut", {"simulation.plant_extra_delay": 1.5})

@@ -1,0 +1,93 @@
+"""Where the loop holds when the true plant is not the design model: ``ykgen robustness``.
+
+For each mismatch of the true secondary path (its modal frequencies or dampings scaled, its
+gain scaled, whole samples of extra delay, an unmodelled mode; the scenario keys of
+docs/design-file.md), the largest |pole| of
+
+- the central loop alone (theta = 0), and
+- the loop with theta frozen at each value the adaptation reaches on the design's own
+  scenarios (case one and case two on the design model, every 0.25 s after the first second);
+
+the loop holds where both are below 1. Without a supervisor in the generated C, a mismatch
+where the frozen loop does not hold is one where the adaptation can carry the loop unstable.
+"""
+import copy
+
+import numpy as np
+
+from . import simulate as S, youla
+
+FREQUENCY = (0.8, 0.9, 0.95, 0.98, 1.02, 1.05, 1.1, 1.2)
+DAMPING = (0.3, 0.5, 2.0, 3.0)
+GAIN = (0.5, 0.7, 1.5, 2.0)
+DELAY = (1, 2, 3)
+MODE_GAIN = 0.3
+EVERY_S = 0.25
+
+
+def mismatches(design):
+    """(kind, value, a function that sets it on a Scenario), the grid ``robustness`` maps."""
+    out = [("frequency", v, lambda sc, v=v: setattr(sc, "plant_frequency_scale", v)) for v in FREQUENCY]
+    out += [("damping", v, lambda sc, v=v: setattr(sc, "plant_damping_scale", v)) for v in DAMPING]
+    out += [("gain", v, lambda sc, v=v: sc.mismatch.update(gain_scale=v)) for v in GAIN]
+    out += [("delay", v, lambda sc, v=v: sc.mismatch.update(extra_delay=v)) for v in DELAY]
+    top = max(design.tones_hz)
+    for f in (0.5 * top, 2.0 * top, 4.0 * top):
+        if f < 0.45 * design.plant.fs:
+            out.append((f"mode ({MODE_GAIN:g} x peak)", round(f, 1),
+                        lambda sc, f=f: sc.mismatch.update(extra_mode_hz=f, extra_mode_gain=MODE_GAIN)))
+    return out
+
+
+def reached_thetas(design, make_regulator=None):
+    """theta every EVERY_S after the first second of case one and case two on the design model."""
+    out = []
+    for name in ("case1", "case2"):
+        sc = S.scenario(design, name)
+        r = S.run(design, sc, regulator=make_regulator() if make_regulator else None)
+        every = max(1, int(round(EVERY_S * r.fs)))
+        out += [np.asarray(r.theta[k], float) for k in range(int(r.fs), len(r.e), every)]
+    return out
+
+
+def robustness_map(design, make_regulator=None):
+    """One row a mismatch: kind, value, the central loop's and the worst frozen loop's largest
+    |pole|, and whether the loop holds."""
+    thetas = reached_thetas(design, make_regulator)
+    base = S.scenario(design, "case1")
+    rows = []
+    for kind, value, apply in mismatches(design):
+        sc = copy.copy(base)
+        sc.mismatch = dict(base.mismatch)
+        apply(sc)
+        G = S.true_secondary(design, sc)
+        central = youla.frozen_loop_radius(G, design.central, design.basis, design.Fz, np.zeros(design.basis.n_q))
+        frozen = max(youla.frozen_loop_radius(G, design.central, design.basis, design.Fz, th) for th in thetas)
+        rows.append({"mismatch": kind, "value": value, "central_radius": central, "frozen_radius": frozen,
+                     "holds": bool(central < 1.0 and frozen < 1.0)})
+    return rows, len(thetas)
+
+
+def markdown(rows):
+    lines = ["| mismatch | value | central loop max abs(pole) | frozen loops, worst | holds |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['mismatch']} | {r['value']:g} | {r['central_radius']:.6f} | {r['frozen_radius']:.6f} | "
+                     f"{'yes' if r['holds'] else 'NO'} |")
+    return "\n".join(lines)
+
+
+def plot(rows, path):
+    from .report import _plt, _save
+    plt = _plt()
+    kinds = list(dict.fromkeys(r["mismatch"] for r in rows))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 3.2), sharey=True)
+    for ax, k in zip(np.atleast_1d(axes), kinds):
+        rs = [r for r in rows if r["mismatch"] == k]
+        x = [r["value"] for r in rs]
+        ax.plot(x, [r["central_radius"] for r in rs], "o-", label="central loop")
+        ax.plot(x, [r["frozen_radius"] for r in rs], "s-", label="frozen, worst theta")
+        ax.axhline(1.0, color="C3", ls="--", lw=0.8)
+        ax.set(title=k, xlabel="value")
+    np.atleast_1d(axes)[0].set_ylabel("largest |pole|")
+    np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=8)
+    _save(fig, path)
