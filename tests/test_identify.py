@@ -207,7 +207,8 @@ def _bad(tmp_path, case):
         np.savez(p, u=u, y=y, fs=FS)
         extra = ["--input", "v"]
     elif case == "saturated":
-        np.savez(p, u=u, y=np.clip(y, -1.0, 1.0), fs=FS)
+        # a response twice the ADC's range: flat runs at both rails
+        np.savez(p, u=u, y=np.clip(2.0 * np.sin(2 * np.pi * 5.0 * np.arange(n) / FS), -1.0, 1.0), fs=FS)
     elif case == "format":
         p = tmp_path / "bad.xlsx"
         p.write_text("x")
@@ -222,7 +223,7 @@ def _bad(tmp_path, case):
     ("nan", "NaN or infinite samples"), ("inf", "NaN or infinite samples"), ("lengths", "same length"),
     ("constant", "is constant: nothing is excited"), ("few", "too few samples for order 30"),
     ("rates", "sample rates disagree"), ("rate_flag", "sample rates disagree"), ("no_rate", "no sample rate"),
-    ("names", "no variable 'v'"), ("saturated", "is saturated"), ("format", "a record is .npz, .mat or .csv"),
+    ("names", "no variable 'v'"), ("saturated", "looks clipped"), ("format", "a record is .npz, .mat or .csv"),
     ("csv_text", "'oops' is not a number"),
 ])
 def test_bad_records_exit_2_with_the_reason_and_write_nothing(tmp_path, case, phrase, capsys):
@@ -359,3 +360,85 @@ def test_bad_identify_options_exit_2_and_write_nothing(tmp_path, capsys, args, p
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and phrase in lines[0], lines
     assert not out.exists()
+
+
+def test_reduce_keeps_its_error_bound():
+    """Discrete balanced truncation: |G - G_r| over the unit circle within 2 x the discarded
+    Hankel singular values (a bound of the method, computed independently of the result)."""
+    G = random_stable(10, 21)
+    u, y = _noisy(G, 21, snr_db=60.0)
+    r = I.identify(records.Record(u, y, FS, "sim", "u", "y"), order=10, reduce_to=6)
+    assert r.model.order == 6 and r.reduction["from"] == 10
+    full = I.identify(records.Record(u, y, FS, "sim", "u", "y"), order=10).model
+    f = np.linspace(0.0, 999.0, 4000)
+    err = np.max(np.abs(full.freqresp(f) - r.model.freqresp(f)))
+    assert err <= r.reduction["bound"] * (1 + 1e-6) and r.reduction["bound"] > 0
+
+
+def test_independence_test_holds_its_level_with_coloured_residuals():
+    """Coloured residuals independent of a coloured input: the 99 % test rejects about 1 % of
+    the time, not a quarter (it whitens both first)."""
+    rng = np.random.default_rng(5)
+    rejected = 0
+    for _ in range(100):
+        e = scipy.signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(2000))
+        u = scipy.signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(2000))
+        rejected += not validate.residual_tests(e, u)["independent"]
+    assert rejected <= 6
+
+
+def test_clean_quantized_output_is_not_clipping(tmp_path):
+    """A PRBS into a first-order plant through a 12-bit ADC at 30 % of its range reaches its
+    extremes often but is not clipped; a sine twice the range is."""
+    u = X.prbs(FS, 4.096, register=11).u
+    y = scipy.signal.lfilter([0.0, 0.2], [1.0, -0.8], u)
+    lsb = 2 * 10.0 / 2 ** 12
+    np.savez(tmp_path / "q.npz", u=u, y=np.round(0.3 * 10.0 * y / np.max(np.abs(y)) / lsb) * lsb, fs=FS)
+    records.load(tmp_path / "q.npz")
+
+
+@pytest.mark.parametrize("case,phrase", [
+    ("halfconst", "constant over the validation part"), ("corrupt", "cannot read"), ("npy", "cannot read"),
+    ("time_len", "the time variable 't' has 5 samples"), ("fs_text", "must be one positive real number"),
+    ("short_holdout", "the held-out part has"), ("collide", "must be different places"),
+])
+def test_more_bad_records(tmp_path, capsys, case, phrase):
+    rng = np.random.default_rng(2)
+    n = 4096
+    u, y = rng.standard_normal(n), rng.standard_normal(n)
+    p, extra = tmp_path / "r.npz", []
+    if case == "halfconst":
+        u[n // 2:] = 0.0
+        np.savez(p, u=u, y=y, fs=FS)
+    elif case == "corrupt":
+        p.write_bytes(b"PK\x03\x04 not a zip")
+    elif case == "npy":
+        np.save(tmp_path / "a.npy", u)
+        (tmp_path / "a.npy").rename(p)
+    elif case == "time_len":
+        np.savez(p, u=u, y=y, t=np.arange(5) / FS)
+    elif case == "fs_text":
+        np.savez(p, u=u, y=y, fs=np.array("2 kHz"))
+    elif case == "short_holdout":
+        np.savez(p, u=u, y=y, fs=FS)
+        extra = ["--holdout", "0.005"]
+    elif case == "collide":
+        np.savez(p, u=u, y=y, fs=FS)
+        extra = ["--report", str(tmp_path / "o.toml")]
+    before = sorted(q.name for q in tmp_path.iterdir())
+    assert main(["identify", str(p), "-o", str(tmp_path / "o.toml"), *extra]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and phrase in lines[0], lines
+    assert sorted(q.name for q in tmp_path.iterdir()) == before
+
+
+def test_like_keeps_the_plant_units(tmp_path):
+    like = tmp_path / "mine.toml"
+    like.write_text('name = "mine"\n[plant]\nexample = "strut"\ninput_unit = "N"\noutput_unit = "um"\n'
+                    "[youla]\ntones_hz = [35.0, 70.0]\n")
+    rec = _record(tmp_path)
+    out = tmp_path / "ident.toml"
+    assert main(["identify", str(rec), "-o", str(out), "--like", str(like), "--max-order", "12"]) == 0
+    d = D.load_design(str(out))
+    from ykgen.emit import units
+    assert units(d) == {"u": "N", "y": "um"} and d.tones_hz == [35.0, 70.0]

@@ -42,6 +42,9 @@ def add_parsers(sub, command):
                    help="write this design's settings (a built-in name or a design file) with the identified "
                         "plant in place of its own (default: the plant alone, every other key at its default)")
     s.add_argument("--report", metavar="DIR", help="also write the validation page with its plots to DIR")
+    s.add_argument("--allow-clipped", action="store_true",
+                   help="accept an output that sits at its extremes for runs of samples (a coarse ADC), "
+                        "which is otherwise refused as clipped")
 
     e = command(sub, "experiment", cmd_experiment,
                 "run an identification experiment on a design's plant and write its record")
@@ -80,7 +83,10 @@ def _finite(v, opt, positive=True):
 def cmd_identify(args):
     from . import identify as I, output, records
     output.check_target(args.output_file)   # before any work
-    _like_text(args.like)
+    like = _like_text(args.like)
+    if args.reduce is not None and args.reduce < 1:
+        raise YkgenError(f"--reduce must be at least 1, got {args.reduce}")
+    _writable_dir(args.output_file)
     _finite(args.fs, "--fs")
     _finite(args.holdout, "--holdout")
     if args.name is not None:
@@ -91,11 +97,13 @@ def cmd_identify(args):
             raise YkgenError(f"--name: {e.problem}") from None
     if args.report:
         from ..outputs import check_dir
+        _apart(args.output_file, args.report, "-o", "--report")
         check_dir(Path(args.report), "identify", "the validation page")
     jobs = [("secondary", args.record, args.input, args.output)]
     if args.primary:
         jobs.append(("primary", args.primary, args.primary_input, args.primary_output))
-    recs = [(path, records.load(f, i, o, args.fs, args.time)) for path, f, i, o in jobs]   # all read first
+    recs = [(path, records.load(f, i, o, args.fs, args.time, args.allow_clipped))
+            for path, f, i, o in jobs]   # all read first
     if len(recs) == 2 and abs(recs[0][1].fs - recs[1][1].fs) > 1e-9 * recs[0][1].fs:
         raise YkgenError(f"the records' sample rates differ: {recs[0][1].fs:g} Hz and {recs[1][1].fs:g} Hz")
     results = []
@@ -105,8 +113,10 @@ def cmd_identify(args):
         print("\n".join(I.summary(r)))
         results.append(r)
     name = args.name or output.default_name(args.output_file)
-    command = "ykgen " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("ykgen") else "ykgen identify"
-    text = output.design_text(results, name, command, _like_text(args.like))
+    import shlex
+    argv = getattr(args, "argv", None) or sys.argv[1:]
+    command = "ykgen " + shlex.join(argv) if argv and argv[0] == "identify" else "ykgen identify"
+    text = output.design_text(results, name, command, like)
     # the file must load as a design: a model the design would refuse is refused here
     _check_loads(text, args.output_file)
     if args.report:
@@ -118,15 +128,39 @@ def cmd_identify(args):
 
 
 def _like_text(like):
+    """The --like design's text, read and parsed up front."""
     if like is None:
         return None
     from ..design import EXAMPLES, example_text
     if like in EXAMPLES:
         return example_text(like)
     try:
-        return Path(like).read_text()
+        text = Path(like).read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise YkgenError(f"--like: cannot read '{like}': {getattr(e, 'strerror', None) or e}") from None
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise YkgenError(f"--like: '{like}' is not valid TOML ({e})") from None
+    return text
+
+
+def _apart(a, b, opt_a, opt_b):
+    """Two outputs of one command may not be the same path, nor one inside the other."""
+    pa, pb = Path(a).resolve(), Path(b).resolve()
+    if pa == pb or pa in pb.parents or pb in pa.parents:
+        raise YkgenError(f"{opt_a} '{a}' and {opt_b} '{b}' must be different places")
+
+
+def _writable_dir(out):
+    import os
+    d = Path(out).resolve().parent
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise YkgenError(f"cannot write '{out}': the directory '{d}' is not writable")
 
 
 def _check_loads(text, out):
@@ -142,19 +176,28 @@ def _check_loads(text, out):
 
 
 def cmd_experiment(args):
+    import numpy as np
     from ..design import load_design
     from ..outputs import atomic_write
     from . import experiment as X
     _check_record_target(args.output_file)
+    _writable_dir(args.output_file)
+    if args.seed < 0:
+        raise YkgenError(f"--seed must be non-negative, got {args.seed}")
     for v, opt in ((args.seconds, "--seconds"), (args.amplitude, "--amplitude"), (args.f0, "--f0"), (args.f1, "--f1")):
         _finite(v, opt)
     if args.emit_c:
         from ..outputs import check_dir
+        _apart(args.output_file, args.emit_c, "-o", "--emit-c")
         check_dir(Path(args.emit_c), "experiment", "the excitation's C")
     d = load_design(args.design)
     exc = X.excitation(d, args.signal, args.seconds, args.amplitude, args.path, f0=args.f0, f1=args.f1,
                        periods=args.periods, register=args.register, divider=args.divider, band=args.band,
                        seed=args.seed)
+    if np.ptp(exc.u) == 0:
+        raise YkgenError(f"the excitation is constant over its {exc.n} samples (a PRBS bit held longer than the "
+                         "record?): nothing would be excited")
+    X.check_range(d, exc.u, args.path)
     u, y = X.run(d, exc.u, args.path)
     desc = (f"ykgen experiment {d.name}: {exc.description} on the {args.path} path, {u.size} samples at "
             f"{d.plant.fs:g} Hz")

@@ -119,7 +119,8 @@ def n4sid(u, y, fs, order=None, max_order=40, block_rows=None, feedthrough=False
     if block_rows is not None:
         rows = [int(block_rows)]
         if rows[0] <= top:
-            raise YkgenError(f"--block-rows must exceed the order ({top}), got {rows[0]}")
+            what = "--order" if order is not None else "--max-order"
+            raise YkgenError(f"--block-rows must exceed {what} ({top}), got {rows[0]}")
     else:
         # the horizon: one past the largest order, and a longer one (which sees slow, lightly
         # damped modes that a short horizon at a high sample rate misses), where the record
@@ -156,7 +157,7 @@ def _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough):
         err = y - yhat
         # below rounding every order fits alike: the floor lets the penalty pick the smallest
         var = max(float(err @ err) / N, 1e-24 * float(y @ y) / N)
-        p = 2 * n + (1 if feedthrough else 0)
+        p = 3 * n + (1 if feedthrough else 0)   # A's n eigenvalues' worth, B, and the initial state
         aic[n] = N * np.log(max(var, 1e-300)) + 2 * p
         fits[n] = (A, B, C, D, moved)
     if not fits:
@@ -170,23 +171,24 @@ def _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough):
 
 
 def reduce(model, order):
-    """Balanced truncation to ``order`` states (python-control's balred, which uses slycot);
-    returns (reduced Model, the error bound 2 x the sum of the discarded Hankel singular
-    values, the Hankel singular values)."""
-    import control
+    """Discrete-time balanced truncation to ``order`` states (slycot's AB09AD, square-root
+    method, dico = 'D'); D is kept. Returns (reduced Model, the error bound 2 x the sum of the
+    discarded Hankel singular values on |G - G_r| over the unit circle, the Hankel singular
+    values)."""
     if order >= model.order:
         raise YkgenError(f"--reduce {order} is not below the identified order {model.order}")
     if order < 1:
         raise YkgenError(f"--reduce must be at least 1, got {order}")
-    sys = control.ss(model.A, model.B.reshape(-1, 1), model.C.reshape(1, -1), model.D, model.dt)
     try:
-        hsv = np.asarray(control.hankel_singular_values(sys))
-        red = control.balanced_reduction(sys, order, method="truncate")
-    except (ImportError, control.ControlSlycot) as e:
-        raise YkgenError(f"--reduce needs slycot (pip install slycot): {e}") from None
-    bound = 2.0 * float(np.sum(hsv[order:]))
-    r = Model(np.asarray(red.A), np.asarray(red.B).ravel(), np.asarray(red.C).ravel(),
-              float(np.asarray(red.D).ravel()[0]), model.dt, order, model.block_rows, model.singular_values,
-              model.aic, model.chosen_by, list(model.notes))
-    r.notes.append(f"reduced from order {model.order} by balanced truncation (error bound {bound:.3g} in gain)")
+        from slycot import ab09ad
+    except ImportError:
+        raise YkgenError("--reduce needs slycot (pip install slycot)") from None
+    n = model.order
+    nr, Ar, Br, Cr, hsv = ab09ad("D", "B", "N", n, 1, 1, model.A.copy(), model.B.reshape(-1, 1).copy(),
+                                 model.C.reshape(1, -1).copy(), nr=order)
+    hsv = np.asarray(hsv)
+    bound = 2.0 * float(np.sum(hsv[nr:]))
+    r = Model(np.asarray(Ar)[:nr, :nr], np.asarray(Br)[:nr, 0], np.asarray(Cr)[0, :nr], model.D, model.dt, int(nr),
+              model.block_rows, model.singular_values, model.aic, model.chosen_by, list(model.notes))
+    r.notes.append(f"reduced from order {n} to {nr} by balanced truncation: |G - G_r| at most {bound:.3g}")
     return r, bound, hsv

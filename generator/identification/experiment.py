@@ -150,6 +150,16 @@ def excitation(design, kind, seconds, amplitude=None, path="secondary", **kw):
     raise YkgenError(f"unknown excitation '{kind}' (one of {', '.join(SIGNALS)})")
 
 
+def check_range(design, u, path):
+    """Refuse an excitation the converters would clip: the command beyond the DAC's range."""
+    from .. import simulate as S
+    sc = S.scenario(design, "case1")
+    if path == "secondary" and sc.dac_bits and np.max(np.abs(u)) > sc.dac_full_scale:
+        raise YkgenError(f"the excitation's peak {np.max(np.abs(u)):g} is beyond the DAC's full scale "
+                         f"{sc.dac_full_scale:g} (simulation.dac_full_scale): the plant would get a clipped command; "
+                         "lower --amplitude")
+
+
 def run(design, u, path="secondary", seed=None):
     """The design's plant driven by ``u``: the secondary path (u the command, through the DAC)
     or the primary path (u the disturbance source), plus the sensor noise, through the ADC of

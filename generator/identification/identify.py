@@ -9,8 +9,10 @@ from . import estimate, validate
 
 #: the fraction of the record held out for validation (its second part)
 HOLDOUT = 0.5
-#: a held-out fit at least this good is what the acceptance calls a good model
+#: a held-out fit at least this good is a good model; below it the summary warns
 GOOD_FIT_PERCENT = 90.0
+#: below this the model is refused: it explains almost nothing the record holds
+USELESS_FIT_PERCENT = 20.0
 
 
 @dataclass
@@ -41,18 +43,24 @@ def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, fe
         raise YkgenError(f"'{rec.source}': {rec.n} samples cannot be split into estimation and validation parts")
     u_e, y_e = rec.u[:split], rec.y[:split]
     u_v, y_v = rec.u[split:], rec.y[split:]
-    if np.ptp(u_e) == 0 or np.ptp(u_v) == 0:
-        raise YkgenError(f"'{rec.source}': the input is constant over the "
-                         f"{'estimation' if np.ptp(u_e) == 0 else 'validation'} part: nothing is excited there")
+    raw = rec.u_raw if rec.u_raw is not None else rec.u
+    for part, what in ((raw[:split], "estimation"), (raw[split:], "validation")):
+        if np.ptp(part) == 0:
+            raise YkgenError(f"'{rec.source}': the input is constant over the {what} part: nothing is excited there")
+    if rec.n - split < 4 * validate.LAGS:
+        raise YkgenError(f"'{rec.source}': the held-out part has {rec.n - split} samples; the residual tests need "
+                         f"at least {4 * validate.LAGS}: a larger --holdout or a longer record")
     m = estimate.n4sid(u_e, y_e, rec.fs, order, max_order, block_rows, feedthrough)
     reduction = None
     if reduce_to is not None:
         full = m.order
-        m, bound, hsv = estimate.reduce(m, reduce_to)
-        # B and D refit for the reduced A and C, as for the full model
-        m.B, _, m.D, _ = estimate.fit_bd(m.A, m.C, u_e, y_e, feedthrough)
+        m, bound, hsv = estimate.reduce(m, reduce_to)   # not refit: the bound is the truncation's
         reduction = {"from": full, "bound": bound, "hsv": hsv.tolist()}
     fit_v, ysim = validate.fit_percent(m, u_v, y_v)
+    if fit_v < USELESS_FIT_PERCENT:
+        raise YkgenError(f"'{rec.source}': the identified model explains almost none of the held-out data "
+                         f"(fit {fit_v:.1f} %): the record does not excite the path, or --order / --max-order "
+                         "does not suit it; nothing written")
     fit_e, _ = validate.fit_percent(m, u_e, y_e)
     tests = validate.residual_tests(y_v - ysim, u_v)
     freq = validate.frequency_check(m, rec.u, rec.y, rec.fs)
@@ -71,7 +79,7 @@ def summary(r):
                  + " ".join(f"{v / sv[0]:.2g}" for v in sv))
     if m.chosen_by == "aic":
         best = sorted(m.aic.items(), key=lambda kv: kv[1])[:3]
-        lines.append(f"  order {m.order}, chosen by Akaike's criterion over 1..{max(m.aic)} (best: "
+        lines.append(f"  order {m.order}, chosen by Akaike's criterion over {len(m.aic)} orders up to {max(m.aic)} (best: "
                      + ", ".join(f"{n}: {a:.1f}" for n, a in best) + ")")
     else:
         lines.append(f"  order {m.order}, as given")
@@ -87,7 +95,10 @@ def summary(r):
                  f"{t['auto_outside_band']} of {t['lags']} lags outside the band), "
                  f"independent of the input {'yes' if t['independent'] else 'no'} (p = {t['independence_p']:.2g}, "
                  f"{t['cross_outside_band']} of {2 * t['lags'] + 1} lags outside)")
-    if not t["white"] and t["independent"]:
+    if r.fit_percent < GOOD_FIT_PERCENT:
+        lines.append(f"  WARNING: the held-out fit is below {GOOD_FIT_PERCENT:g} %: check the excitation, the order "
+                     "and the validation page before designing from this model")
+    elif not t["white"] and t["independent"]:
         lines.append("  (coloured residuals independent of the input: the noise is not white, the dynamics are "
                      "what the input explains)")
     if f["band_hz"]:

@@ -32,14 +32,17 @@ def _conditioned(model):
 
 
 def without_plant(text):
-    """A design file's text without its [plant] tables (and with no name line), so that the
-    identified ones take their place."""
+    """A design file's text without its [plant] tables and top-level plant.* keys (and with
+    no name line), so that the identified ones take their place. A table header is a line
+    that is only [name] (a name starts with a letter), so that an array's row such as [0.5],
+    is not taken for one."""
     out, skip = [], False
     for line in text.splitlines():
-        head = re.match(r"\s*\[\s*([\w.]+)\s*\]", line)
+        head = re.fullmatch(r"\s*\[\s*([A-Za-z_][\w.-]*)\s*\]\s*(#.*)?", line)
         if head:
             skip = head.group(1) == "plant" or head.group(1).startswith("plant.")
-        if skip or re.match(r"\s*name\s*=", line) and not out_has_header(out):
+        top = not out_has_header(out)
+        if skip or top and re.match(r"\s*(name|plant\.[\w.]+)\s*=", line):
             continue
         out.append(line)
     return "\n".join(out).strip("\n")
@@ -60,6 +63,14 @@ def design_text(results, name, command, like=None):
         lines += [without_plant(like), ""]
     r0 = results[0]
     lines += ["[plant]", f"sample_rate_hz = {_num(r0.record.fs)}"]
+    if like is not None:
+        # the units of the --like design's plant are the record's too
+        try:
+            import tomllib
+        except ImportError:  # Python 3.10
+            import tomli as tomllib
+        old = tomllib.loads(like).get("plant", {})
+        lines += [f'{k} = "{old[k]}"' for k in ("input_unit", "output_unit") if isinstance(old.get(k), str)]
     if r0.model.D != 0.0 and r0.path == "secondary":
         lines.append("computational_delay = true   # the identified secondary path has a direct feedthrough")
     lines.append("")

@@ -14,8 +14,11 @@ OUTPUT_NAMES = ("y", "output", "e", "residual")
 RATE_NAMES = ("fs", "sample_rate_hz")
 PERIOD_NAMES = ("dt", "Ts", "ts")
 TIME_NAMES = ("t", "time")
-#: the output counts as saturated when more than this fraction of its samples sit at its extremes
+#: the output counts as clipped when more than this fraction of its samples sit at its
+#: extremes, some of them CLIPPED_RUN or more in a row
 SATURATED_FRACTION = 0.01
+CLIPPED_RUN = 5
+MIN_SAMPLES = 64
 
 
 @dataclass
@@ -27,6 +30,7 @@ class Record:
     input_name: str
     output_name: str
     notes: list = field(default_factory=list)   # what cleaning did, for the user and the provenance
+    u_raw: np.ndarray = None                     # the input as recorded, before the cleaning
 
     @property
     def n(self):
@@ -35,7 +39,7 @@ class Record:
 
 def _columns_csv(path):
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:
             rows = list(csv.reader(f))
     except (OSError, UnicodeDecodeError) as e:
         raise YkgenError(f"cannot read '{path}': {getattr(e, 'strerror', None) or e}") from None
@@ -43,6 +47,11 @@ def _columns_csv(path):
     if len(rows) < 2:
         raise YkgenError(f"'{path}': a CSV record needs a header row of names and at least one row of values")
     names = [h.strip() for h in rows[0]]
+    if len(names) == 1 and (";" in names[0] or "\t" in names[0]):
+        raise YkgenError(f"'{path}': a CSV record's columns are separated by commas, not ';' or tabs")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise YkgenError(f"'{path}': the column name {dup[0]!r} appears more than once")
     cols = {n: [] for n in names}
     for i, r in enumerate(rows[1:], start=2):
         if len(r) != len(names):
@@ -60,18 +69,20 @@ def _variables(path):
     if not p.is_file():
         raise YkgenError(f"no record file '{path}'")
     ext = p.suffix.lower()
+    # a file that is not what its name says fails in the readers in many ways: each is the
+    # user's file, not ykgen's fault, so every one is the same one-line refusal
     if ext == ".npz":
         try:
             with np.load(p, allow_pickle=False) as z:
                 return {k: np.asarray(z[k]) for k in z.files}
-        except (OSError, ValueError) as e:
-            raise YkgenError(f"cannot read '{path}' as .npz: {e}") from None
+        except Exception as e:  # noqa: BLE001
+            raise YkgenError(f"cannot read '{path}' as .npz ({type(e).__name__}: {e})") from None
     if ext == ".mat":
         import scipy.io
         try:
             m = scipy.io.loadmat(p)
-        except (OSError, ValueError, NotImplementedError) as e:
-            raise YkgenError(f"cannot read '{path}' as .mat: {e}") from None
+        except Exception as e:  # noqa: BLE001
+            raise YkgenError(f"cannot read '{path}' as .mat ({type(e).__name__}: {e})") from None
         return {k: np.asarray(v) for k, v in m.items() if not k.startswith("__")}
     if ext == ".csv":
         return _columns_csv(p)
@@ -107,13 +118,13 @@ def _signal(vars_, name, what, path):
 
 
 def _scalar(vars_, name, path):
-    v = np.asarray(vars_[name], dtype=float).ravel()
-    if v.size != 1 or not np.isfinite(v[0]) or v[0] <= 0:
-        raise YkgenError(f"'{path}': '{name}' must be one positive number")
-    return float(v[0])
+    v = np.asarray(vars_[name])
+    if v.dtype.kind not in "biuf" or v.size != 1 or not np.isfinite(v.ravel()[0]) or v.ravel()[0] <= 0:
+        raise YkgenError(f"'{path}': '{name}' must be one positive real number")
+    return float(v.ravel()[0])
 
 
-def _rate(vars_, fs, path, time_name):
+def _rate(vars_, fs, path, time_name, n_samples):
     found = []
     for n in RATE_NAMES:
         if n in vars_:
@@ -126,22 +137,26 @@ def _rate(vars_, fs, path, time_name):
         raise YkgenError(f"'{path}' has no time variable '{time_name}'")
     if t is not None:
         tv = _signal(vars_, t, "time", path)
+        if tv.size != n_samples:
+            raise YkgenError(f"'{path}': the time variable '{t}' has {tv.size} samples, the signals {n_samples}")
         dt = np.diff(tv)
-        if dt.size == 0 or np.any(dt <= 0) or np.ptp(dt) > 1e-6 * np.median(dt) + 1e-12:
-            raise YkgenError(f"'{path}': the time column '{t}' is not evenly spaced and increasing")
+        # a logged time stamp is rounded: evenly spaced to within a thousandth of a period
+        if dt.size == 0 or np.any(dt <= 0) or np.max(np.abs(dt - np.median(dt))) > 1e-3 * np.median(dt):
+            raise YkgenError(f"'{path}': the time variable '{t}' is not evenly spaced and increasing")
         found.append((t, 1.0 / float(np.median(dt))))
     if fs is not None:
         found.insert(0, ("--fs", float(fs)))
     if not found:
         raise YkgenError(f"'{path}': no sample rate (no {', '.join(RATE_NAMES + PERIOD_NAMES)} or time column); give --fs")
     name0, f0 = found[0]
-    for n, f in found[1:]:
-        if abs(f - f0) > 1e-6 * f0:
-            raise YkgenError(f"'{path}': the sample rates disagree: {name0} gives {f0:g} Hz, {n} gives {f:g} Hz")
+    for name, f in found[1:]:
+        tol = 1e-3 if name in TIME_NAMES or name == time_name else 1e-6
+        if abs(f - f0) > tol * f0:
+            raise YkgenError(f"'{path}': the sample rates disagree: {name0} gives {f0:g} Hz, {name} gives {f:g} Hz")
     return f0
 
 
-def load(path, input_name=None, output_name=None, fs=None, time_name=None):
+def load(path, input_name=None, output_name=None, fs=None, time_name=None, allow_clipped=False):
     """Read, check and clean one record; raise YkgenError naming the problem."""
     if fs is not None and not (np.isfinite(fs) and fs > 0):
         raise YkgenError(f"--fs must be positive and finite, got {fs:g}")
@@ -155,30 +170,45 @@ def load(path, input_name=None, output_name=None, fs=None, time_name=None):
     if u.shape != y.shape:
         raise YkgenError(f"'{path}': the input '{ui}' has {u.size} samples and the output '{yi}' {y.size}: "
                          "they must be the same length")
-    rate = _rate(vars_, fs, path, time_name)
-    rec = Record(u, y, rate, str(path), ui, yi)
-    if u.size < 2 or np.ptp(u) == 0:
+    if u.size < MIN_SAMPLES:
+        raise YkgenError(f"'{path}': {u.size} samples; a record needs at least {MIN_SAMPLES}")
+    rate = _rate(vars_, fs, path, time_name, u.size)
+    rec = Record(u, y, rate, str(path), ui, yi, u_raw=u.copy())
+    if np.ptp(u) == 0:
         raise YkgenError(f"'{path}': the input '{ui}' is constant: nothing is excited")
     if np.ptp(y) == 0:
         raise YkgenError(f"'{path}': the output '{yi}' is constant: the record holds no response")
-    _saturation(rec)
+    _saturation(rec, allow_clipped)
     _detrend(rec)
     return rec
 
 
-def _saturation(rec):
-    """A clipped output is not the plant's response: a few clipped samples are noted, more
-    than SATURATED_FRACTION refused."""
+def _longest_run(mask):
+    """The longest run of True in ``mask``."""
+    best = cur = 0
+    for v in mask:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
+
+
+def _saturation(rec, allow_clipped):
+    """A clipped output is not the plant's response. It shows as runs of samples held at the
+    output's extremes: more than SATURATED_FRACTION of them, with a run of CLIPPED_RUN or
+    more, is refused (unless ``allow_clipped``); fewer are noted. A quantized output reaches
+    its extremes too, but seldom for long."""
     y = rec.y
-    hi, lo = y.max(), y.min()
-    at = int(np.count_nonzero(y == hi)) + int(np.count_nonzero(y == lo))
-    # a sample at an extreme is ordinary; a run of them, or many, is a rail
+    at_hi, at_lo = y == y.max(), y == y.min()
+    at = int(at_hi.sum() + at_lo.sum())
+    run = max(_longest_run(at_hi), _longest_run(at_lo))
     n = y.size
-    if at > max(2, SATURATED_FRACTION * n):
-        raise YkgenError(f"'{rec.source}': the output '{rec.output_name}' is saturated: {at} samples "
-                         f"({100 * at / n:.1f} %) sit at its extremes {lo:g} and {hi:g}; lower the excitation")
+    if at > SATURATED_FRACTION * n and run >= CLIPPED_RUN and not allow_clipped:
+        raise YkgenError(f"'{rec.source}': the output '{rec.output_name}' looks clipped: {at} samples "
+                         f"({100 * at / n:.1f} %) at its extremes {y.min():g} and {y.max():g}, up to {run} in a row; "
+                         "lower the excitation (or --allow-clipped if that is the ADC's resolution)")
     if at > 2:
-        rec.notes.append(f"{at} output samples sit at the output's extremes (clipped, or quantized); kept")
+        rec.notes.append(f"{at} output samples at the output's extremes (up to {run} in a row: clipped, or "
+                         "quantized); kept")
 
 
 def _detrend(rec):

@@ -10,7 +10,8 @@ ch. 16):
   portmanteau statistic N (N + 2) sum r(k)^2 / (N - k)
   against chi-square(M); the input cross-correlation at lags -M..M with the statistic
   N r^T R_u^-1 r against chi-square(2M + 1) (R_u the input's normalized autocorrelation, so
-  that a coloured input such as a chirp is accounted for);
+  that a coloured input such as a chirp is accounted for), both signals first whitened by an
+  AR(10) model of the residuals, so that coloured residuals are accounted for too;
 - the model's frequency response against the non-parametric H1 estimate (cross over auto
   spectrum, Welch) from the same data, where the coherence says the estimate is good.
 """
@@ -23,6 +24,9 @@ import scipy.stats
 LAGS = 25
 CONFIDENCE = 0.99
 COHERENCE_MIN = 0.9
+PREWHITEN_ORDER = 10
+#: the H1 estimate needs this many Welch segments at the least (one segment has coherence 1)
+MIN_AVERAGES = 8
 
 
 def fit_percent(model, u, y):
@@ -55,6 +59,17 @@ def _xcorr(a, b, lags):
     return np.array(out)
 
 
+def _prewhitened(e, u, order=PREWHITEN_ORDER):
+    """e and u through the inverse of an AR(order) model of e (Yule-Walker)."""
+    r = _xcorr(e, e, np.arange(0, order + 1))
+    try:
+        a = scipy.linalg.solve_toeplitz(r[:-1], r[1:])
+    except np.linalg.LinAlgError:
+        return e, u
+    w = np.concatenate([[1.0], -a])
+    return scipy.signal.lfilter(w, [1.0], e)[order:], scipy.signal.lfilter(w, [1.0], u)[order:]
+
+
 def residual_tests(e, u, lags=LAGS, confidence=CONFIDENCE):
     """Whiteness of e and its independence of u, at ``confidence``; dict of the correlations,
     the band, the statistics and their p-values, and a verdict for each."""
@@ -64,9 +79,13 @@ def residual_tests(e, u, lags=LAGS, confidence=CONFIDENCE):
     r_ee = _xcorr(e, e, k)
     q = N * (N + 2) * float(np.sum(r_ee ** 2 / (N - k)))
     p_white = float(scipy.stats.chi2.sf(q, lags))
+    # The cross-correlation's chi-square law holds for white residuals; coloured ones (an
+    # output-error model's usually are) are first whitened, with the input through the same
+    # filter: an autoregression of the residuals by Yule-Walker (Ljung, sec. 16.6).
+    ew, uw = _prewhitened(e, u)
     kk = np.arange(-lags, lags + 1)
-    r_eu = _xcorr(e, u, kk)
-    r_uu = _xcorr(u, u, np.arange(0, 2 * lags + 1))
+    r_eu = _xcorr(ew, uw, kk)
+    r_uu = _xcorr(uw, uw, np.arange(0, 2 * lags + 1))
     Ru = scipy.linalg.toeplitz(r_uu)
     try:
         s = N * float(r_eu @ np.linalg.solve(Ru, r_eu))
@@ -86,7 +105,11 @@ def frequency_check(model, u, y, fs, coherence_min=COHERENCE_MIN):
     """The model against the H1 estimate where the coherence is at least ``coherence_min``:
     frequencies, H1, coherence, the model's response, and the largest and median gain error
     in dB over those frequencies."""
-    nper = int(min(max(256, 2 ** int(np.log2(max(u.shape[0] // 8, 1)))), u.shape[0]))
+    nper = 2 ** int(np.log2(max(u.shape[0] // MIN_AVERAGES, 1)))
+    if nper < 32:
+        return {"f_hz": np.zeros(0), "H1": np.zeros(0), "coherence": np.zeros(0), "model": np.zeros(0),
+                "good": np.zeros(0, bool), "points": 0, "coherence_min": coherence_min, "band_hz": None,
+                "max_gain_error_db": None, "median_gain_error_db": None}
     f, Puu = scipy.signal.welch(u, fs, nperseg=nper)
     _, Puy = scipy.signal.csd(u, y, fs, nperseg=nper)
     _, coh = scipy.signal.coherence(u, y, fs, nperseg=nper)
