@@ -76,7 +76,9 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_json_never_overwrites", "test_each_check_catches", "test_the_largest_accepted_limits",
               "test_scenario_fault_and_model_numbers", "test_every_numeric_key_at_its_extremes",
               "test_report_keeps_a_file", "test_related_names_and_every_c_header",
-              "test_misra_rules_reported", "test_quoted_figures", "test_random_plants_in_bad")
+              "test_misra_rules_reported", "test_quoted_figures", "test_random_plants_in_bad",
+              "test_strut_from_its_chirp_experiment", "test_the_map_against", "test_robustness_plot",
+              "test_the_emitted_excitation", "test_engine_c_gives")
 
 
 def pytest_collection_modifyitems(config, items):
