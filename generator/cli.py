@@ -92,12 +92,10 @@ def cmd_robustness(args):
     from .verify import compiled
     _check_json(args.json, "robustness")
     if args.plot:
-        from .outputs import check_file
+        from .outputs import check_new_or_own
         if not args.plot.endswith(".png"):
             raise YkgenError(f"--plot: '{args.plot}' must be a .png file")
-        check_file(args.plot, "robustness", "a plot")
-        if Path(args.plot).exists():
-            raise YkgenError(f"cannot write '{args.plot}': it exists; give a new file name")
+        check_new_or_own(args.plot)
     d = load_design(args.design, _overrides(args))
     rows, n_theta = mismatch.robustness_map(d, compiled(d) if args.engine == "c" else None)
     print(f"design {d.name}: the loop on a true plant that differs from the model; 'frozen' is the worst of the "

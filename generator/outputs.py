@@ -231,6 +231,19 @@ def check_file(path, kind, what="the JSON report"):
     return real
 
 
+def check_new_or_own(out, ours=None, who=None):
+    """Fail before any work unless ``out`` is a new file in an existing directory, or (when
+    ``ours`` is given) a file ``ours(path)`` recognizes as one ``who`` wrote."""
+    p = Path(out)
+    if not p.parent.resolve().is_dir():
+        raise YkgenError(f"cannot write '{out}': the directory '{p.parent}' does not exist")
+    if p.is_dir():
+        raise YkgenError(f"cannot write '{out}': it is a directory")
+    if p.exists() and not (ours is not None and ours(p)):
+        why = f"was not written by {who}" if ours is not None else "is not ykgen's to replace"
+        raise YkgenError(f"cannot write '{out}': it exists and {why}; give a new file name")
+
+
 def write_file(path, text, kind, what="the JSON report"):
     """Write ``text`` to ``path`` atomically (a temporary file beside it, then a rename), after
     the same check as :func:`check_file`."""

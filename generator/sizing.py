@@ -39,17 +39,24 @@ def _probe_design(design, order, precision):
     return None
 
 
-def _cycles_at(design, p, toolchain, tmp):
-    """Max estimated cycles per sample of ``design`` on profile ``p`` over PROBE_SAMPLES samples
-    of random measurements, and its order n."""
+def _emulated(design, p, toolchain, tmp, sub="gen"):
+    """The design's C cross-compiled with the harness and loaded in the emulator: (the
+    TargetRegulator, the Emulator, the generated files, the header's dimensions, the ELF)."""
     from .emulate import Emulator, TargetRegulator
-    gen = Path(tmp) / f"probe{design.G.n}"
+    gen = Path(tmp) / sub
     emit.generate(design, gen, p.precision)
     files = emit.render(design, p.precision)
     dm = _dims(files[f"{design.name}.h"], design.name.upper())
     elf = build_image(p, gen, design.name, tmp, toolchain)
-    treg = TargetRegulator(Emulator(elf, p), design.name, p.precision, dm,
-                           verify.delay_length(coefficients(design)["basis"]))
+    emu = Emulator(elf, p)
+    treg = TargetRegulator(emu, design.name, p.precision, dm, verify.delay_length(coefficients(design)["basis"]))
+    return treg, emu, files, dm, elf
+
+
+def _cycles_at(design, p, toolchain, tmp):
+    """Max estimated cycles per sample of ``design`` on profile ``p`` over PROBE_SAMPLES samples
+    of random measurements, and its order n."""
+    treg, _, _, dm, _ = _emulated(design, p, toolchain, tmp, f"probe{design.G.n}")
     rng = np.random.default_rng(0)
     for y in 0.05 * rng.standard_normal(PROBE_SAMPLES):
         treg.update(y)      # and the command it prepares, as the firmware reads it
@@ -116,18 +123,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         d = copy.copy(design)
         d.precision = p.precision
     with tempfile.TemporaryDirectory(prefix="ykgen-size-") as tmp:
-        gen = Path(tmp) / "gen"
-        emit.generate(d, gen, p.precision)
-        files = emit.render(d, p.precision)
-        doc = json.loads(files[f"{d.name}.json"])
-        dm = _dims(files[f"{d.name}.h"], d.name.upper())
-        elf = build_image(p, gen, d.name, tmp, toolchain)
-        from .emulate import Emulator, TargetRegulator
-        emu = Emulator(elf, p)
-        c = doc["coefficients"]
-        b = c["basis"]
-        delay_len = verify.delay_length(b)
-        treg = TargetRegulator(emu, d.name, p.precision, dm, delay_len)
+        treg, emu, files, dm, elf = _emulated(d, p, toolchain, tmp)
+        c = json.loads(files[f"{d.name}.json"])["coefficients"]
         ref = Regulator(coefficients(d), p.precision)
         rep = Report(p.precision)
         ls = Lockstep(treg, ref, rep, f"scenario {scenario} on {target}")

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import YkgenError
 
 #: the first line of a design file ykgen identify wrote: such a file may be written again
 MARKER = "# ykgen identify:"
@@ -111,13 +110,8 @@ def _first_line_is_ours(p):
 
 def check_target(out, ours=_first_line_is_ours, who="ykgen identify"):
     """Fail before any work unless ``out`` is new or a file ``who`` wrote (``ours(path)``)."""
-    p = Path(out)
-    if not p.parent.resolve().is_dir():
-        raise YkgenError(f"cannot write '{out}': the directory '{p.parent}' does not exist")
-    if p.is_dir():
-        raise YkgenError(f"cannot write '{out}': it is a directory")
-    if p.exists() and not ours(p):
-        raise YkgenError(f"cannot write '{out}': it exists and was not written by {who}; give a new file name")
+    from ..outputs import check_new_or_own
+    check_new_or_own(out, ours, who)
 
 
 def write(out, text):
