@@ -442,3 +442,19 @@ def test_like_keeps_the_plant_units(tmp_path):
     d = D.load_design(str(out))
     from ykgen.emit import units
     assert units(d) == {"u": "N", "y": "um"} and d.tones_hz == [35.0, 70.0]
+
+
+def test_feedthrough_is_estimated_only_when_asked(tmp_path):
+    """A plant with a direct feedthrough D = 0.5: --feedthrough finds it and the design file
+    adds the computational delay the design then needs; by default D stays 0."""
+    G = random_stable(4, 31)
+    u = X.prbs(FS, 4.096, register=11).u
+    y = S.filter_ss(G, u) + 0.5 * u + 1e-4 * np.random.default_rng(1).standard_normal(u.size)
+    np.savez(tmp_path / "d.npz", u=u, y=y, fs=FS)
+    r = I.identify(records.load(tmp_path / "d.npz"), max_order=8, feedthrough=True)
+    assert abs(r.model.D - 0.5) < 1e-3
+    assert I.identify(records.load(tmp_path / "d.npz"), order=4).model.D == 0.0
+    out = tmp_path / "ft.toml"
+    assert main(["identify", str(tmp_path / "d.npz"), "-o", str(out), "--feedthrough", "--max-order", "8"]) == 0
+    assert "computational_delay = true" in out.read_text()
+    assert D.load_design(str(out)).G.n >= 5          # the model and its added sample of delay
