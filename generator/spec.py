@@ -1,5 +1,5 @@
 """The benchmark-grade specification of the adaptive-regulation benchmark (Landau et al.,
-EJC 2013), as used by issue 5 on the GIPSA plant: the limits, one simulated run of a tone
+EJC 2013), on the GIPSA plant: the limits, one simulated run of a tone
 sequence on a possibly perturbed true plant, and the verdicts. Shared by
 benchmarks/bench_gipsa_spec.py and tests/test_spec.py (docs/report.md)."""
 import copy
@@ -9,7 +9,6 @@ import numpy as np
 from . import simulate as S, youla
 from .design import coefficients
 from .reference import Regulator
-
 
 SUPPRESSION_DB = 40.0
 AMPLIFICATION_LIMIT_DB = {1: 6.0, 2: 7.0, 3: 9.0}

@@ -8,12 +8,9 @@ from ykgen.reference import (Regulator, STATUS_INVALID_INPUT, STATUS_SATURATED)
 
 
 @pytest.fixture(scope="module")
-def compiled(tmp_path_factory):
+def compiled():
     d = D.load_design("strut", {"name": "flt"})
-    out = tmp_path_factory.mktemp("flt")
-    emit.generate(d, out)
-    ffi, lib, dm = V.build(out, d.name)
-    return d, (lambda: V.CRegulator(ffi, lib, dm, d.name, d.precision))
+    return d, V.compiled(d)
 
 
 def _lockstep(d, make_c, name):
