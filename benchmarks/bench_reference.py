@@ -25,7 +25,7 @@ def main(spec="strut"):
     r = S.run(d, sc)
     t_run = time.perf_counter() - t0
     n = len(r.e)
-    coeffs = D.coefficients(d)
+    coeffs = dict(D.coefficients(d), supervisor=None)   # the batch reference has no supervisor
     reg = Regulator(coeffs, "float32")
     ys = r.e.astype(np.float32)
     t0 = time.perf_counter()

@@ -303,6 +303,9 @@ class BatchRegulator:
     _PATH_FIELDS = ("eps", "vf_s", "xf", "xvc", "r", "yq", "status", "n_saturated")
 
     def __init__(self, coeffs, precision="float32", runs=1):
+        if coeffs.get("supervisor"):
+            # the supervisor's window logic is per-run branching that has no batched form here yet
+            raise ValueError("BatchRegulator runs designs without a supervisor ([supervisor] enabled = false)")
         ref = Regulator(coeffs, precision)
         t = self.t = DTYPES[precision]
         self.precision = precision
@@ -385,8 +388,10 @@ class BatchRegulator:
             "p_r": np.array([b.p[i] if b.kind == "laguerre" else 0.0], t), "r": np.array([self.r[i]], t),
             "yq": np.array([self.yq[i]], t),
             "vf_s": np.array([self.vf_s[i]], t),
+            # no supervisor here: its fields stay as a Regulator without one keeps them
+            "sv_sums": np.zeros(3, t), "theta_good": np.zeros(self.n_q, t), "theta_cand": np.zeros(self.n_q, t),
             "status": np.array([self.status[i], self.n_invalid[i], self.n_saturated[i], self.n_resets[i],
-                                self.hold[i], self.phase[i]], np.uint32),
+                                self.hold[i], self.phase[i]] + [0] * 7, np.uint32),
         }
 
     # ---- the step --------------------------------------------------------------------------

@@ -47,6 +47,7 @@ class Design:
     reg_period: int = 0            # one fictitious measurement every reg_period updates; 0 = none
     vf: dict = None                # variable forgetting (docs/design.md); None = constant lambda
     filter_corner_hz: float = 0.0  # F(z)'s corner, "auto" resolved
+    supervisor: dict = None        # the supervisor's constants (supervisor_bounds); None = off
 
     @property
     def G(self):
@@ -206,10 +207,51 @@ def build(cfg, base=".", file=None, plant=None):
         # n_q rows, one every `period` updates: on average regularization x sigma^2 x R per update
         rows = np.sqrt(a["regularization"] * sigma ** 2 * basis.n_q * period) * W
         targets = rows @ theta_r
+    sv = supervisor_bounds(cfg["supervisor"], pl, cen, basis, Fz, tones, sigma, ylim, file)
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
-                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf, float(corner))
+                  int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf, float(corner),
+                  sv)
+
+
+#: The tone sets the supervisor's bound is taken over: the design tones together, and single
+#: tones at this many frequencies spread over their range.
+SUPERVISOR_SINGLE_TONES = 8
+
+
+def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
+    """The supervisor's constants (docs/robustness.md, "Supervisor"), from the design.
+
+    kappa bounds the residual's power over the central loop alone's, y^2 / (y - c)^2 summed
+    over a window, on the design model: at each frequency y / e0 = (T11 + T12 Q T21) / T11, so
+    the largest |S_Q / T11|^2 over frequency and over the theta* of the tone sets the design
+    covers, times the margin. The floor keeps the sensor noise alone from counting."""
+    if not s["enabled"]:
+        return None
+    window = int(round(s["window_s"] * pl.fs))
+    if window < 4:
+        raise YkgenError(f"the window must hold at least 4 samples, got {window} at {pl.fs:g} Hz", file,
+                         "supervisor.window_s")
+    if window > 100000:
+        raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")
+    f = np.geomspace(max(1e-3 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs * 10), 0.499 * pl.fs, 1500)
+    T11 = youla.t_blocks(pl.secondary, cen, f)[0]
+    sets = [list(tones)]
+    if len(tones) > 1:
+        sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
+    ratio = 1.0
+    for ts in sets:
+        th = youla.theta_star(pl.secondary, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
+        S = youla.sensitivity(pl.secondary, cen, basis, Fz, th, f)
+        ratio = max(ratio, float(np.max(np.abs(S / T11)) ** 2))
+    kappa = ratio * 10 ** (s["margin_db"] / 10)
+    noise = sigma if sigma > 0 else 1e-6 * ylim
+    dwell = max(1, int(np.ceil(s["dwell_s"] * pl.fs / window)))
+    return {"window": window, "kappa": kappa, "floor": kappa * window * noise ** 2,
+            "growth": 10 ** (s["growth_db"] / 10), "growth_windows": int(s["growth_windows"]),
+            "saturated_max": max(1, int(np.ceil(s["saturation_fraction"] * window))),
+            "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * np.log10(ratio)}
 
 
 #: The lowest frequency a design key may name, as a fraction of the sample rate: below it the
@@ -311,4 +353,5 @@ def coefficients(d, realization=None):
         "reg_rows": d.reg_rows if d.reg_period else np.zeros((0, d.basis.n_q)),
         "reg_targets": d.reg_targets if d.reg_period else np.zeros(0),
         "vf": d.vf,
+        "supervisor": d.supervisor,
     }

@@ -199,6 +199,11 @@ def render(design, precision=None):
         consts += [{"name": k, "value": literal(vf[v], precision)} for k, v in
                    (("vf_a", "a"), ("vf_g", "g"), ("inv_lambda_min", "inv_lambda_min"))]
     vf_s0 = literal(vf["s0"] if vf else 0.0, precision)
+    sv = c.get("supervisor")
+    if sv:
+        consts += [{"name": k, "value": literal(sv[k], precision)} for k in ("kappa", "floor", "growth")]
+        consts += [{"name": "sv_" + k, "value": f"{int(sv[k])}u"} for k in
+                   ("window", "growth_windows", "saturated_max", "dwell_windows", "dwell_max_windows")]
     reg_period = int(c.get("reg_period", 0))
     if reg_period:
         arrays.append(_arr("reg_rows", c["reg_rows"], precision))
@@ -215,7 +220,8 @@ def render(design, precision=None):
                NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
                tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
-               reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0)
+               reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0, sv=bool(sv),
+               sv_window=int(sv["window"]) if sv else 0, sv_dwell_s=(f"{sv['dwell_windows'] * sv['window'] * design.plant.dt:g}" if sv else "0"))
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False, finalize=_inert)
     files = {
@@ -250,10 +256,11 @@ def memory(ctx, arrays, consts):
     nine 32-bit words) and the coefficient data."""
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
-    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 3 * nq + ctx["NU_decl"] + 5)
-    ints = 9 * 4  # head_r, head_v, status, adapt, the three counters, hold, phase
+    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 5 * nq + ctx["NU_decl"] + 8)
+    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's seven
+    ints = 16 * 4
     pad = (-ints) % size
-    n_real_consts = len([c for c in consts if c["name"] != "holdoff"])
+    n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}
 
 

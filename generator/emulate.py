@@ -8,6 +8,10 @@ the next one ended in a taken branch and pays the profile's penalty.
 import struct
 
 import numpy as np
+
+#: the bytes of NAME_t's integer fields after its reals: head_r, head_v, status, adapt, then 12
+#: counters (docs/firmware.md)
+INT_BYTES = 16 * 4
 from elftools.elf.elffile import ELFFile
 
 from .errors import YkgenError
@@ -264,7 +268,7 @@ class TargetRegulator:
         self.output()  # the firmware reads the prepared command every sample
 
     def raw_state(self, nbytes):
-        raw = self.emu.read("ykh_state", nbytes + 36)
+        raw = self.emu.read("ykh_state", nbytes + INT_BYTES)
         vec = np.frombuffer(raw[:nbytes], self.t)
-        head_r, head_v, status, _, n_inv, n_sat, n_res, hold, phase = struct.unpack_from("<iiIiIIIII", raw, nbytes)
-        return vec, (head_r, head_v), (status, n_inv, n_sat, n_res, hold, phase)
+        ints = struct.unpack_from("<iiIi" + "I" * 12, raw, nbytes)
+        return vec, ints[:2], ints[2:3] + ints[4:]

@@ -17,6 +17,7 @@ import numpy as np
 
 from .errors import YkgenError
 from .reference import DTYPES, Regulator
+from .emulate import INT_BYTES
 from .verify import (LAYOUT, Mismatch, _dims, _hexbits, delay_length, random_sequence, ref_row, state_sizes,
                      STATUS_FIELDS)
 
@@ -163,9 +164,9 @@ def replay(exe, seq, dm, precision, delay_len, workdir):
     m = seq.states.shape[1]
     nbytes = m * np.dtype(t).itemsize
     vec = rows[:, :nbytes].copy().view(t)
-    ints = rows[:, nbytes:nbytes + 36].copy().view(np.uint32)  # head_r, head_v, status, adapt, 5 counters
+    ints = rows[:, nbytes:nbytes + INT_BYTES].copy().view(np.uint32)  # head_r, head_v, status, adapt, counters
     heads = ints[:, :2].astype(np.int64)
-    stat = ints[:, [2, 4, 5, 6, 7, 8]]
+    stat = ints[:, [2] + list(range(4, INT_BYTES // 4))]
     sizes = state_sizes(dm)
     offs = np.cumsum([0] + [sizes[f] for f in LAYOUT])
     if delay_len:

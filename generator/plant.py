@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 
 from .errors import YkgenError
@@ -394,40 +395,77 @@ def plant_from_toml_data(data, name, file):
     return Plant(name, sec, pri, notes)
 
 
+#: The modes a perturbation moves: poles with a damping ratio below this are the structure's
+#: lightly damped modes; better damped poles (a Butterworth anti-alias pair at 0.71, a
+#: charge amplifier's high-pass, real poles) are electronics and stay.
+LIGHT_DAMPING = 0.2
+
+
 def perturbed(ss, freq_scale=1.0, damping_scale=1.0):
-    """The same model with every pole's natural frequency scaled by ``freq_scale`` and damping
-    by ``damping_scale`` (mapped through z = exp(s dt)); residues kept in modal coordinates.
-    Used for true plants that differ from the design model. Keeping the discrete residues
-    also changes a mode's static gain, by tens of percent for modes near the Nyquist
-    frequency (docs/simulation.md); no single rule fits both a physical model and an
-    identified one, so this one is kept and its effect stated."""
+    """The same model with each lightly damped mode's natural frequency scaled by
+    ``freq_scale`` and its damping ratio by ``damping_scale`` (through z = exp(s dt)); every
+    zero of the model and its high-frequency gain stay where they were.
+
+    G_true(z) = G(z) H(z), H(z) = prod (z - p_i) / (z - p_i') over the moved poles: H cancels
+    each moved pole and puts the new one in its place. Keeping the zeros is what keeps a
+    structure's anti-resonances and the exact zeros at z = 1 of a force or velocity sensor
+    behind a high-pass; keeping the modal residues instead would put a static gain where the
+    sensor has none (on the strut, 60 to 118 dB off the physical model with its damping ratios
+    scaled, below 30 Hz; this rule stays within 2.3 dB of it, docs/simulation.md). Each
+    unmoved block (A_b, B_b, C_b) of the modal form becomes (A_b, H(A_b) B_b, C_b); each moved
+    pair takes its residue at p_i' from G(p_i') directly, so nothing goes through a polynomial.
+    Used for true plants that differ from the design model."""
     if freq_scale == 1.0 and damping_scale == 1.0:
         return ss
     from .realization import modal_form
 
     m = modal_form(ss.A, [ss.B])
     Am, Bm, Cm = m.A, m.to_modal(ss.B), m.from_modal(ss.C)
-    A2 = Am.copy()
-    k = 0
-    n = m.n_pairs * 2 + m.n_real
-    while k < n:
-        if k < 2 * m.n_pairs:
-            z = complex(Am[k, k], Am[k, k + 1])
-            s = np.log(z) / ss.dt
-            wn, zeta = abs(s), -s.real / abs(s)
-            wn2, z2 = wn * freq_scale, min(zeta * damping_scale, 0.999)
-            s2 = complex(-z2 * wn2, wn2 * np.sqrt(1 - z2 ** 2))
-            z2d = np.exp(s2 * ss.dt)
-            A2[k:k + 2, k:k + 2] = [[z2d.real, z2d.imag], [-z2d.imag, z2d.real]]
-            k += 2
-        else:
-            lr = Am[k, k]
-            if lr > 0:
-                A2[k, k] = np.exp(np.log(lr) * freq_scale)
-            else:
-                A2[k, k] = lr
-            k += 1
-    return StateSpace(A2, Bm, Cm, ss.dt)
+    old, new, moved = [], [], set()
+    for i in range(m.n_pairs):
+        k = 2 * i
+        z = complex(Am[k, k], Am[k, k + 1])
+        s = np.log(z) / ss.dt
+        wn, zeta = abs(s), -s.real / abs(s)
+        if zeta >= LIGHT_DAMPING:
+            continue
+        wn2, z2 = wn * freq_scale, min(zeta * damping_scale, 0.999)
+        z2d = complex(np.exp(complex(-z2 * wn2, wn2 * np.sqrt(1 - z2 ** 2)) * ss.dt))
+        if z2d != z:
+            old.append(z)
+            new.append(z2d)
+            moved.add(i)
+    if not moved:
+        return ss
+    p_old = np.array(old + [p.conjugate() for p in old])
+    p_new = np.array(new + [p.conjugate() for p in new])
+
+    def H_of(M):
+        eye = np.eye(M.shape[0])
+        out = eye.astype(complex)
+        for a, b in zip(p_old, p_new):
+            out = out @ (M - a * eye) @ np.linalg.inv(M - b * eye)
+        return out.real     # the poles come in conjugate pairs: H is real on a real matrix
+
+    blocks_A, blocks_B, blocks_C = [], [], []
+    for i, sl in enumerate(m.blocks()):
+        if i < m.n_pairs and i in moved:
+            continue
+        blocks_A.append(Am[sl, sl])
+        blocks_B.append(H_of(Am[sl, sl]) @ Bm[sl])
+        blocks_C.append(Cm[sl])
+    eye = np.eye(ss.n)
+    for a, b in zip(old, new):
+        # the residue of G H at b: G(b) (b - a) prod over the other moved poles
+        R = complex(ss.C @ np.linalg.solve(b * eye - ss.A, ss.B.astype(complex))) * (b - a)
+        for a2, b2 in zip(p_old, p_new):
+            if b2 != b:
+                R *= (b - a2) / (b - b2)
+        # a pair [[Re b, Im b], [-Im b, Re b]] with B = [1, 0] has the residue (c1 + j c2) / 2 at b
+        blocks_A.append(np.array([[b.real, b.imag], [-b.imag, b.real]]))
+        blocks_B.append(np.array([1.0, 0.0]))
+        blocks_C.append(np.array([2 * R.real, 2 * R.imag]))
+    return StateSpace(scipy.linalg.block_diag(*blocks_A), np.concatenate(blocks_B), np.concatenate(blocks_C), ss.dt)
 
 
 def random_stable(n, seed, dt=1 / 2000):

@@ -25,6 +25,11 @@ DTYPES = {"float32": np.float32, "float64": np.float64}
 STATUS_SATURATED = 0x1
 STATUS_INVALID_INPUT = 0x2
 STATUS_THETA_RESET = 0x4
+STATUS_SV_HOLD = 0x8
+STATUS_SV_ROLLBACK = 0x10
+STATUS_SV_FALLBACK = 0x20
+#: the supervisor's levels: armed, adaptation held, theta rolled back, theta = 0
+SV_ARMED, SV_HOLD, SV_ROLLBACK, SV_FALLBACK = 0, 1, 2, 3
 
 
 def seq_dot(a, x):
@@ -207,6 +212,16 @@ class Regulator:
         else:
             self.vf_s0 = t(0.0)
         self.n_q = int(c["basis"]["n_q"])
+        sv = c.get("supervisor")
+        self.sv = sv is not None
+        if self.sv:
+            self.sv_window = int(sv["window"])
+            self.sv_kappa, self.sv_floor = t(sv["kappa"]), t(sv["floor"])
+            self.sv_growth = t(sv["growth"])
+            self.sv_grow_windows = int(sv["growth_windows"])
+            self.sv_sat_max = int(sv["saturated_max"])
+            self.sv_dwell_base = int(sv["dwell_windows"])
+            self.sv_dwell_max = int(sv["dwell_max_windows"])
         self.adapt = True
         self.reset_state()
 
@@ -226,6 +241,12 @@ class Regulator:
         self.n_saturated = 0
         self.n_resets = 0
         self.hold = 0
+        self.sv_sy = self.sv_s0 = self.sv_prev = t(0.0)
+        self.theta_good = np.zeros(self.n_q, t)
+        self.theta_cand = np.zeros(self.n_q, t)
+        self.sv_level = self.sv_n = self.sv_nsat = self.sv_grow = self.sv_timer = 0
+        self.sv_dwell = self.sv_dwell_base if self.sv else 0
+        self.n_supervisor = 0
         self._prepare()
 
     def reset_adaptation(self):
@@ -265,8 +286,53 @@ class Regulator:
             # and the next update does not adapt: a clipped command means a disturbance beyond
             # the actuator, which theta must not chase
             self.hold = max(self.hold, 1)
+            if self.sv:
+                self.sv_nsat += 1
         else:
             self.u = u_raw
+
+    def _supervise(self):
+        """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
+        t = self.t
+        # a window with clipped commands is judged on its clipping alone: a disturbance beyond
+        # the actuator is not a loop worse than the central one
+        bad = self.sv_nsat == 0 and self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        if self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor:
+            self.sv_grow += 1
+        else:
+            self.sv_grow = 0
+        bad = bad or self.sv_grow >= self.sv_grow_windows or self.sv_nsat >= self.sv_sat_max
+        self.sv_prev = self.sv_sy
+        self.sv_sy = self.sv_s0 = t(0.0)
+        self.sv_n = self.sv_nsat = 0
+        if bad:
+            self.sv_timer = 0
+            if self.sv_level < SV_FALLBACK:
+                self.sv_level += 1
+                self.n_supervisor = (self.n_supervisor + 1) & 0xFFFFFFFF
+                if self.sv_level == SV_HOLD:
+                    self.status |= STATUS_SV_HOLD
+                elif self.sv_level == SV_ROLLBACK:
+                    self.theta = self.theta_good.copy()
+                    self.status |= STATUS_SV_ROLLBACK
+                else:
+                    self.theta = np.zeros(self.n_q, t)
+                    self.status |= STATUS_SV_FALLBACK
+            return
+        self.sv_timer += 1
+        if self.sv_level == SV_ARMED:
+            # a theta becomes the good one after a whole good window of its own
+            self.theta_good = self.theta_cand
+            self.theta_cand = self.theta.copy()
+            if self.sv_timer >= 4 * self.sv_dwell:
+                self.sv_dwell = self.sv_dwell_base
+        elif self.sv_timer >= self.sv_dwell:
+            if self.sv_level == SV_FALLBACK:
+                self.reset_adaptation()
+                # each fallback in a row waits twice as long before the next try
+                self.sv_dwell = min(2 * self.sv_dwell, self.sv_dwell_max)
+            self.sv_level = SV_ARMED
+            self.sv_timer = 0
 
     def update(self, y):
         y = self.t(y)
@@ -290,9 +356,16 @@ class Regulator:
         v = seq_dot(self.t12_C, self.xv)
         c = seq_dot(self.t12_C, self.xc)
         phi = -self.bank_v.output(v)
+        if self.sv:
+            # the supervisor's window sums: the residual, and y - c, the residual the model says
+            # the central loop alone would give (c = T12 y_Q)
+            ec = y - c
+            self.sv_sy = self.sv_sy + y * y
+            self.sv_s0 = self.sv_s0 + ec * ec
+            self.sv_n += 1
         if self.hold > 0:
             self.hold -= 1
-        elif self.adapt:
+        elif self.adapt and self.sv_level == SV_ARMED:
             reg = self.reg_period and self.phase % self.reg_period == self.reg_period - 1
             if reg:
                 # this update takes a fictitious measurement of the design-time noise prior
@@ -322,6 +395,8 @@ class Regulator:
                 self.reset_adaptation()
                 self.status |= STATUS_THETA_RESET
                 self.n_resets = (self.n_resets + 1) & 0xFFFFFFFF
+        if self.sv and self.sv_n == self.sv_window:
+            self._supervise()
         # 3. advance the states
         self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()
@@ -344,6 +419,9 @@ class Regulator:
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
             "vf_s": np.array([self.vf_s], t),
+            "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev], t),
+            "theta_good": self.theta_good.copy(), "theta_cand": self.theta_cand.copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
-                                self.phase], np.uint32),
+                                self.phase, self.sv_level, self.sv_n, self.sv_nsat, self.sv_grow,
+                                self.sv_timer, self.sv_dwell, self.n_supervisor], np.uint32),
         }

@@ -407,8 +407,8 @@ def run_many(design, scenarios, precision=None):
     from .design import coefficients
     precision = precision or design.precision
     R = len(scenarios)
-    if R == 1:
-        return [run(design, scenarios[0], precision)]
+    if R == 1 or design.supervisor is not None:
+        return [run(design, sc, precision) for sc in scenarios]
     ins = [_inputs(design, sc) for sc in scenarios]
     n = ins[0][0].shape[0]
     if any(i[0].shape[0] != n for i in ins):

@@ -56,8 +56,12 @@ typedef struct {{
     {R} xh[{dm['N']}]; {R} xv[{dm['NT']}]; {R} xc[{dm['NT']}]; {R} xf[{dm['NF']}];
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
-    {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; int head_r; int head_v; uint32_t status; int adapt;
+    {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; {R} sv_sy; {R} sv_s0; {R} sv_prev;
+    {R} theta_good[{dm['NQ']}]; {R} theta_cand[{dm['NQ']}];
+    int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
+    uint32_t sv_level; uint32_t sv_n; uint32_t sv_nsat; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
+    uint32_t n_supervisor;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -110,6 +114,14 @@ class CRegulator:
     def n_saturated(self):
         return int(self.s.n_saturated)
 
+    @property
+    def n_supervisor(self):
+        return int(self.s.n_supervisor)
+
+    @property
+    def sv_level(self):
+        return int(self.s.sv_level)
+
     def update(self, y):
         self._update(self.s, float(y))
 
@@ -117,7 +129,8 @@ class CRegulator:
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
-                (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase))
+                (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
+                 s.sv_nsat, s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -183,15 +196,18 @@ def _hexbits(x):
 
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
-STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase")
-LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s")
+STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n", "sv_nsat",
+                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor")
+LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
+          "sv_sums", "theta_good", "theta_cand")
 
 
 def state_sizes(dm):
     """Elements of each LAYOUT field, from the header's dimensions."""
     return {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
             "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
-            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1}
+            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1, "sv_sums": 3, "theta_good": dm["NQ"],
+            "theta_cand": dm["NQ"]}
 
 
 def ref_row(ref, sizes, t):

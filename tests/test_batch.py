@@ -15,7 +15,8 @@ from ykgen.rls import bierman_update
 from ykgen.verify import random_sequence
 
 FREEZE, RESUME, CLEAR = 1, 2, 3     # 1 and 2 as in verify's random_sequence; 3: clear_status
-FLOAT_KEYS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "p_r", "r", "yq", "vf_s")
+FLOAT_KEYS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "p_r", "r", "yq", "vf_s",
+              "sv_sums", "theta_good", "theta_cand")
 
 
 @functools.lru_cache(maxsize=None)
@@ -25,7 +26,8 @@ def _design(spec, items):
 
 def coeffs(spec, realization="modal", **ov):
     """The design's coefficient set (the loaded designs are shared by the tests)."""
-    return D.coefficients(_design(spec, tuple(sorted(ov.items()))), realization)
+    # the batch reference runs designs without a supervisor
+    return dict(D.coefficients(_design(spec, tuple(sorted(ov.items()))), realization), supervisor=None)
 
 
 def _bits(a):
@@ -165,7 +167,8 @@ def test_batch_is_bit_identical_to_single_regulators(spec, basis, realization, p
 
 # the limits of a design low enough that most runs clip and restart the adaptation, some
 # more often than others (the coefficient set is what both regulators read them from)
-LOW_LIMITS = {"u_max": 0.05, "theta_max": 0.2}
+# the paper's P(0) = 1000 makes the first steps large enough to cross the low theta bound
+LOW_LIMITS = {"u_max": 0.05, "theta_max": 0.2, "p0": 1000.0, "d_max": 1000.0}
 
 
 @pytest.mark.parametrize("spec,basis,realization,precision", [("strut", "kautz", "modal", "float32"),

@@ -135,3 +135,22 @@ def test_design_from_python_control_objects():
     f = np.array([10.0, 40.0])
     np.testing.assert_allclose(d.G.freqresp(f), np.ravel(G(np.exp(2j * np.pi * f * 1e-3))), rtol=1e-9)
     assert d.basis.n_q == 4 and d.plant.fs == 1000.0
+
+
+def test_a_damping_perturbation_is_the_physical_one_on_the_strut():
+    """plant.perturbed moves the lightly damped poles and keeps the zeros: against the strut
+    rebuilt from its physical parameters with the spring's, rod's and piezo's damping ratios
+    scaled, within 2.3 dB (docs/simulation.md) everywhere but around the 1.27 Hz rope
+    pendulum, whose damping those parameters do not scale and the rule does."""
+    from ykgen import plant as P
+    G = P.strut().secondary
+    f = np.geomspace(0.05, 999.0, 800)
+    away = (f < 0.5) | (f > 3.0)
+    for scale in (0.5, 2.0):
+        phys = P.strut({k: P.STRUT_PARAMETERS[k][0] * scale
+                        for k in ("spring_damping_ratio", "rod_damping_ratio", "piezo_damping_ratio")}).secondary
+        dev = np.abs(20 * np.log10(np.abs(P.perturbed(G, 1.0, scale).freqresp(f)) / np.abs(phys.freqresp(f))))
+        assert dev[away].max() < 2.3, (scale, dev[away].max())
+        # and the model did move: the physical change is several dB at the suspension mode
+        nominal = np.abs(20 * np.log10(np.abs(G.freqresp(f)) / np.abs(phys.freqresp(f))))
+        assert nominal[away].max() > 3.0

@@ -168,7 +168,9 @@ MUTANTS = {
 @pytest.fixture(scope="module")
 def design():
     # a command limit low enough that a 0.1 V tone clips it about half the time
-    return D.load_design("strut", {"name": NAME, "actuator.saturation": 0.05})
+    # each safeguard on its own: the supervisor (tests/test_supervisor.py) would hold the open-loop
+    # adaptation these checks watch
+    return D.load_design("strut", {"name": NAME, "actuator.saturation": 0.05, "supervisor.enabled": False})
 
 
 def _compile(design, out, mutation=None):

@@ -69,13 +69,15 @@ def test_gipsa_stays_stable_within_the_stated_model_tolerance():
 
 
 def test_the_stability_judge_sees_an_unstable_loop():
-    """With every modal frequency 10 % high the adaptive loop on GIPSA fails (docs/report.md):
+    """With every modal frequency 3 or 4 % low the adaptive loop on GIPSA fails (docs/report.md):
     each half of the judge must be able to say so, or the tolerance test above proves nothing.
-    From 55/80 Hz the command saturates; on 60/90 Hz alone the residual stays below open loop
+    At x0.96 the command saturates; at x0.97 on 60/90 Hz the residual stays below open loop
     but bursts, and the loop with theta frozen there is unstable."""
-    _, sat = _run([[55.0, 80.0], [60.0, 90.0]], 6.0, 1.1, 1.0)
+    # the loop as it is without its supervisor, which is there to catch exactly this
+    d = D.load_design("gipsa", {"supervisor.enabled": False})
+    _, sat = spec.run(d, [[55.0, 80.0], [60.0, 90.0]], 6.0, "float32", 0.96, 1.0)
     assert not sat["simulated"] and not sat["stable"]
-    _, burst = _run([[60.0, 90.0]], 6.0, 1.1, 1.0)
+    _, burst = spec.run(d, [[60.0, 90.0]], 6.0, "float32", 0.97, 1.0)
     assert burst["simulated"] and burst["frozen_radius"] > 1.0 and not burst["stable"]
 
 
@@ -107,7 +109,7 @@ def test_verdict_applies_the_limits_by_number_of_tones(tones, supp, amp, resp, e
     assert [b.split()[0] for b in spec.verdict(m)] == expect
 
 
-@pytest.mark.parametrize("scale", [1.0, 0.9])
+@pytest.mark.parametrize("scale", [1.0, 0.96])
 def test_frozen_loop_radius_is_the_regulators_growth_rate(monkeypatch, scale):
     """youla.frozen_loop_radius against the reference regulator itself (float64, the RLS
     update replaced by a zero gain so that theta stays at theta*, no saturation) running
@@ -118,16 +120,16 @@ def test_frozen_loop_radius_is_the_regulators_growth_rate(monkeypatch, scale):
     from ykgen.plant import perturbed
 
     d = D.load_design("gipsa", {"actuator.saturation": 1e6, "safety.measurement_limit": 1e6,
-                                "precision": "float64"})
+                                "precision": "float64", "supervisor.enabled": False})
     G = perturbed(d.G, scale)
     radius = youla.frozen_loop_radius(G, d.central, d.basis, d.Fz, d.theta_star)
     monkeypatch.setattr(refmod, "bierman_update", lambda U, Dd, phi, inv, dmax: [0.0] * len(phi))
     reg = refmod.Regulator(D.coefficients(d), "float64")
     reg.theta = np.array(d.theta_star, float)
     x = np.zeros(G.n)
-    # long enough for the slowest mode to dominate; short enough that a growth of 1.0075 a
+    # long enough for the fastest-growing mode to dominate; short enough that a growth of 1.0046 a
     # sample stays below the measurement limit
-    n, win = (8000, 200) if scale == 1.0 else (2400, 100)
+    n, win = (8000, 200) if scale == 1.0 else (4000, 100)
     y_log = np.empty(n)
     for k in range(n):
         u = float(reg.output())
@@ -139,4 +141,4 @@ def test_frozen_loop_radius_is_the_regulators_growth_rate(monkeypatch, scale):
     env = np.log([np.max(np.abs(y_log[i:i + win])) for i in range(n // 2, n, win)])
     growth = float(np.exp(np.polyfit(np.arange(len(env)) * win, env, 1)[0]))
     assert abs(growth - radius) < 2e-4, (growth, radius)
-    assert (growth > 1.0) == (scale == 0.9)
+    assert (growth > 1.0) == (scale == 0.96)

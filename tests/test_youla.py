@@ -143,12 +143,13 @@ def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
     t = np.float64
     n = strut.basis.n_q
     U = [[t(1.0) if i == j else t(0.0) for j in range(n)] for i in range(n)]
-    Dg = [t(strut.p0)] * n
+    # a broad prior of its own (the design's P(0) is the adaptation's choice, not the rows')
+    Dg = [t(1000.0)] * n
     theta = np.zeros(n)
     g = 1.0 / np.linalg.norm(W, 2)   # rows and targets scaled alike: the same equations, faster
     for _ in range(200):
         for w, y in zip(W * g, strut.reg_targets * g):
-            K = bierman_update(U, Dg, [t(x) for x in w], t(1.0), t(strut.d_max))
+            K = bierman_update(U, Dg, [t(x) for x in w], t(1.0), t(1000.0))
             theta = theta + np.array(K) * (y - theta @ w)
     # (what is left is the pull of P(0) = p0 I towards 0, about 1e-5 here)
     np.testing.assert_allclose(theta, theta_r, rtol=1e-3, atol=1e-6 * np.max(np.abs(theta_r)))

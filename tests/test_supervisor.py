@@ -1,0 +1,163 @@
+"""The supervisor in the generated C (docs/robustness.md, "Supervisor"): it acts on a loop that
+diverges on a mismatched plant, brings the residual back to the central loop's, stays quiet on
+the nominal runs, and takes its bounds from the design."""
+import copy
+
+import numpy as np
+import pytest
+
+from ykgen import design as D, simulate as S, youla
+from ykgen.design import coefficients
+from ykgen.reference import (STATUS_SV_FALLBACK, STATUS_SV_HOLD, STATUS_SV_ROLLBACK, SV_ARMED, Regulator)
+from ykgen.verify import compiled
+
+pytestmark = pytest.mark.slow
+
+# The paper's P(0) = 1000 on the strut with one sample of unmodelled delay: after case two's
+# second tone step (10 s) the unsupervised loop diverges for about 3 s (measured below).
+ON = {"supervisor.enabled": True}
+DIVERGING = {"adaptation.p0": 1000.0, **ON}
+
+
+def _with(sc, **mismatch):
+    sc = copy.copy(sc)
+    sc.mismatch = dict(sc.mismatch, **mismatch)
+    return sc
+
+
+def _rms_db(e, a, b):
+    return 20 * np.log10(np.sqrt(np.mean(e[a:b] ** 2)))
+
+
+@pytest.fixture(scope="module")
+def diverging():
+    d = D.load_design("strut", DIVERGING)
+    sc = _with(S.scenario(d, "case2"), extra_delay=1)
+    make = compiled(d)
+    off = compiled(D.load_design("strut", dict(DIVERGING, **{"supervisor.enabled": False})))
+    runs = {}
+    for what, mk in (("supervised", make), ("unsupervised", off), ("central", off)):
+        reg = mk()
+        if what == "central":
+            reg.set_adaptation(False)
+        runs[what] = (S.run(d, sc, regulator=reg), reg)
+    return d, runs
+
+
+def test_the_supervised_loop_comes_back_to_the_central_loop_within_1_s(diverging):
+    d, runs = diverging
+    fs = int(d.plant.fs)
+    e_sup, e_off, e_cen = (runs[k][0].e for k in ("supervised", "unsupervised", "central"))
+    # the unsupervised loop diverges: more than 20 dB above the central loop alone in 10-12 s
+    assert _rms_db(e_off, 10 * fs, 12 * fs) > _rms_db(e_cen, 10 * fs, 12 * fs) + 20
+    reg = runs["supervised"][1]
+    # the supervisor acted, and the status word says which steps
+    assert reg.n_supervisor >= 1 and reg.status & STATUS_SV_HOLD
+    steps = reg.status & (STATUS_SV_HOLD | STATUS_SV_ROLLBACK | STATUS_SV_FALLBACK)
+    assert steps, hex(reg.status)
+    # from the first 50 ms window more than 3 dB above the central loop's, within 1 s every
+    # later 50 ms window is within 3 dB of it (or quieter)
+    w = fs // 20
+    over = [k for k in range(10 * fs, len(e_sup) - w, w) if _rms_db(e_sup, k, k + w) > _rms_db(e_cen, k, k + w) + 3]
+    assert over, "the shift did not disturb the supervised loop at all"
+    assert over[-1] - over[0] < fs, (over[0] / fs, over[-1] / fs)
+    # and it ends adapting again, as good as on the model
+    assert reg.sv_level == SV_ARMED
+    assert _rms_db(e_sup, 13 * fs, 15 * fs) < _rms_db(e_cen, 13 * fs, 15 * fs) - 20
+
+
+@pytest.mark.parametrize("spec,names", [("strut", ("case1", "case2")), ("gipsa", ("case1", "case2"))])
+def test_no_action_on_the_nominal_runs(spec, names):
+    d = D.load_design(spec, ON)
+    make = compiled(d)
+    for name in names:
+        reg = make()
+        S.run(d, S.scenario(d, name), regulator=reg)
+        assert reg.n_supervisor == 0 and reg.status & 0x38 == 0, (name, hex(reg.status))
+
+
+def test_no_action_on_the_gipsa_benchmark_sequences():
+    from ykgen import spec
+    d = D.load_design("gipsa", ON)
+    make = compiled(d)
+    regs = []
+
+    def counted():
+        regs.append(make())
+        return regs[-1]
+
+    for segs in ([[50.0], [70.0], [95.0]], [[55.0, 80.0], [60.0, 90.0]], [[50.0, 65.0, 80.0], [60.0, 75.0, 95.0]]):
+        spec.run(d, segs, 6.0, None, 1.0, 1.0, make_regulator=counted)
+    assert regs and all(r.n_supervisor == 0 for r in regs), [r.n_supervisor for r in regs]
+
+
+def test_the_bounds_follow_the_plant():
+    """kappa is the largest |S_Q / T11|^2 of the design's theta* times the margin: computed
+    here from the frequency responses, on two plants, it must be what each design carries."""
+    for spec, ov in (("strut", ON), ("strut", {"youla.tones_hz": [60.0, 120.0], **ON}), ("gipsa", ON)):
+        d = D.load_design(spec, ov)
+        f = np.geomspace(0.5, 0.499 * d.plant.fs, 6000)
+        T11 = youla.t_blocks(d.G, d.central, f)[0]
+        sets = [d.tones_hz] + [[x] for x in np.geomspace(min(d.tones_hz), max(d.tones_hz), 8)]
+        worst = max(np.max(np.abs(youla.sensitivity(d.G, d.central, d.basis, d.Fz,
+                                                    youla.theta_star(d.G, d.central, d.basis, d.Fz, s), f) / T11))
+                    for s in sets) ** 2
+        sv = d.supervisor
+        margin = 10 ** (d.config["supervisor"]["margin_db"] / 10)
+        assert abs(sv["kappa"] / margin / worst - 1) < 0.02, (spec, ov, sv["kappa"] / margin, worst)
+        sigma = d.config["simulation"]["noise_std"]
+        assert sv["floor"] == pytest.approx(sv["kappa"] * sv["window"] * sigma ** 2, rel=1e-12)
+    a, b = D.load_design("strut", ON).supervisor, D.load_design("gipsa", ON).supervisor
+    assert a["kappa"] != b["kappa"] and a["window"] != b["window"]   # 2 kHz and 800 Hz, other loops
+    # a noisier sensor raises the floor with the noise power
+    c = D.load_design("strut", {"simulation.noise_std": 0.02, **ON}).supervisor
+    assert c["floor"] == pytest.approx(100 * a["floor"], rel=1e-9)
+
+
+def test_each_step_in_order_and_the_rearm():
+    """Bad windows step hold -> rollback -> fallback (theta = 0), one a window; good windows
+    re-arm after the dwell, and a fallback restarts the adaptation; the next fallback in a
+    row waits twice as long."""
+    d = D.load_design("strut", ON)
+    c = coefficients(d)
+    sv = c["supervisor"]
+    reg = Regulator(c)
+    W = sv["window"]
+    rng = np.random.default_rng(3)
+    # the regulator in open loop on a tone: its model's prediction y - c never comes true, so
+    # the residual's power over it exceeds the bound once theta has grown
+    levels, thetas = [], []
+    for k in range(60 * W):
+        reg.update(0.05 * np.sin(2 * np.pi * 70.0 * k / d.plant.fs) + 0.002 * rng.standard_normal())
+        if (k + 1) % W == 0:
+            levels.append(reg.sv_level)
+            thetas.append(reg.theta.copy())
+    first = levels.index(1)
+    seq = levels[first:]
+    assert 3 in seq, seq
+    top = seq.index(3)
+    # one step at a time, never skipping one, never back before the fallback
+    assert all(b - a in (0, 1) for a, b in zip(seq[:top], seq[1:top + 1])) and 2 in seq[:top], seq
+    assert not np.any(thetas[first + top]), "the fallback sets theta to 0"
+    assert reg.status & 0x38 == 0x38 and reg.n_supervisor >= 3
+    # silence: every window good; the re-arm comes after dwell_windows good windows
+    quiet = []
+    for k in range((sv["dwell_windows"] + 2) * W):
+        reg.update(0.002 * rng.standard_normal())
+        if (k + 1) % W == 0:
+            quiet.append(reg.sv_level)
+    assert quiet[0] == 3 and quiet[-1] == SV_ARMED, quiet
+    # the good windows at the fallback before the silence count too
+    assert 0 < quiet.count(3) <= sv["dwell_windows"], (quiet.count(3), sv["dwell_windows"])
+    # each fallback in a row doubled the wait, capped at 16 times
+    assert reg.sv_dwell in [m * sv["dwell_windows"] for m in (2, 4, 8, 16)], reg.sv_dwell
+
+
+def test_the_supervisor_off_is_the_loop_without_it():
+    """supervisor.enabled = false (the default): no supervisor state moves, whatever happens."""
+    d = D.load_design("strut")
+    assert d.supervisor is None and coefficients(d)["supervisor"] is None
+    reg = Regulator(coefficients(d))
+    for k in range(5000):
+        reg.update(0.05 * np.sin(0.2 * k))
+    assert reg.n_supervisor == 0 and reg.sv_level == 0 and reg.status & 0x38 == 0
