@@ -126,7 +126,8 @@ def _format_metrics(d, m):
     for f in m.get("recovery", []):
         lines.append(f"  {f['kind']} fault {f['start_s']:g}-{f['end_s']:g} s: back within 1 dB of the fault-free "
                      f"run {f['recovery_s']:.3f} s after its end")
-    lines.append(f"  max |theta| {m['max_abs_theta']:.2f}, max |u| {m['max_abs_u']:.3f}")
+    steps = f", supervisor steps {m['supervisor_steps']}" if "supervisor_steps" in m else ""
+    lines.append(f"  max |theta| {m['max_abs_theta']:.2f}, max |u| {m['max_abs_u']:.3f}{steps}")
     return "\n".join(lines)
 
 

@@ -236,12 +236,12 @@ SCHEMA = {
         "resume_holdoff_s": (_num(0, 10), 0.05),
     },
     "supervisor": {
-        "enabled": (_bool, False),
+        "enabled": (_bool, True),
         "window_s": (_num(0, 10, lo_open=True), 0.05),
         "margin_db": (_num(0, 60), 6.0),
         "growth_db": (_num(0, 60, lo_open=True), 3.0),
         "growth_windows": (_num(1, 1000, integer=True), 3),
-        "saturation_fraction": (_num(0, 1, lo_open=True), 0.75),
+        "theta_factor": (_num(1, 1e6), 10.0),
         "dwell_s": (_num(0, 3600, lo_open=True), 1.0),
     },
     "simulation": {

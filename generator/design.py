@@ -240,17 +240,18 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     sets = [list(tones)]
     if len(tones) > 1:
         sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
-    ratio = 1.0
+    ratio, th_max = 1.0, 0.0
     for ts in sets:
         th = youla.theta_star(pl.secondary, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
         S = youla.sensitivity(pl.secondary, cen, basis, Fz, th, f)
         ratio = max(ratio, float(np.max(np.abs(S / T11)) ** 2))
+        th_max = max(th_max, float(np.max(np.abs(th))))
     kappa = ratio * 10 ** (s["margin_db"] / 10)
     noise = sigma if sigma > 0 else 1e-6 * ylim
     dwell = max(1, int(np.ceil(s["dwell_s"] * pl.fs / window)))
     return {"window": window, "kappa": kappa, "floor": kappa * window * noise ** 2,
             "growth": 10 ** (s["growth_db"] / 10), "growth_windows": int(s["growth_windows"]),
-            "saturated_max": max(1, int(np.ceil(s["saturation_fraction"] * window))),
+            "theta_watch": s["theta_factor"] * max(th_max, 1e-6),
             "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * np.log10(ratio)}
 
 

@@ -218,8 +218,8 @@ class Regulator:
             self.sv_window = int(sv["window"])
             self.sv_kappa, self.sv_floor = t(sv["kappa"]), t(sv["floor"])
             self.sv_growth = t(sv["growth"])
+            self.sv_theta = t(sv["theta_watch"])
             self.sv_grow_windows = int(sv["growth_windows"])
-            self.sv_sat_max = int(sv["saturated_max"])
             self.sv_dwell_base = int(sv["dwell_windows"])
             self.sv_dwell_max = int(sv["dwell_max_windows"])
         self.adapt = True
@@ -244,7 +244,7 @@ class Regulator:
         self.sv_sy = self.sv_s0 = self.sv_prev = t(0.0)
         self.theta_good = np.zeros(self.n_q, t)
         self.theta_cand = np.zeros(self.n_q, t)
-        self.sv_level = self.sv_n = self.sv_nsat = self.sv_grow = self.sv_timer = 0
+        self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
         self.n_supervisor = 0
         self._prepare()
@@ -286,25 +286,23 @@ class Regulator:
             # and the next update does not adapt: a clipped command means a disturbance beyond
             # the actuator, which theta must not chase
             self.hold = max(self.hold, 1)
-            if self.sv:
-                self.sv_nsat += 1
         else:
             self.u = u_raw
 
     def _supervise(self):
         """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
         t = self.t
-        # a window with clipped commands is judged on its clipping alone: a disturbance beyond
-        # the actuator is not a loop worse than the central one
-        bad = self.sv_nsat == 0 and self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        bad = self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
         if self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor:
             self.sv_grow += 1
         else:
             self.sv_grow = 0
-        bad = bad or self.sv_grow >= self.sv_grow_windows or self.sv_nsat >= self.sv_sat_max
+        bad = bad or self.sv_grow >= self.sv_grow_windows
+        # theta far beyond any theta* of the design's tones: the adaptation is running away
+        bad = bad or not np.all((self.theta >= -self.sv_theta) & (self.theta <= self.sv_theta))
         self.sv_prev = self.sv_sy
         self.sv_sy = self.sv_s0 = t(0.0)
-        self.sv_n = self.sv_nsat = 0
+        self.sv_n = 0
         if bad:
             self.sv_timer = 0
             if self.sv_level < SV_FALLBACK:
@@ -422,6 +420,6 @@ class Regulator:
             "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev], t),
             "theta_good": self.theta_good.copy(), "theta_cand": self.theta_cand.copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
-                                self.phase, self.sv_level, self.sv_n, self.sv_nsat, self.sv_grow,
+                                self.phase, self.sv_level, self.sv_n, self.sv_grow,
                                 self.sv_timer, self.sv_dwell, self.n_supervisor], np.uint32),
         }

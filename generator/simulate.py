@@ -392,6 +392,9 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
     e_off = wd + noise
     r = Run(np.arange(n) / design.plant.fs, e, e_off, u_log, th, sc, design.plant.fs)
     r.metrics = metrics(r)
+    # what the supervisor did (docs/robustness.md): its steps, and the status word's bits
+    r.metrics["supervisor_steps"] = int(getattr(reg, "n_supervisor", 0))
+    r.metrics["status"] = int(getattr(reg, "status", 0))
     if record_states:
         r.states = states
     return r

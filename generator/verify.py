@@ -60,7 +60,7 @@ typedef struct {{
     {R} theta_good[{dm['NQ']}]; {R} theta_cand[{dm['NQ']}];
     int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
-    uint32_t sv_level; uint32_t sv_n; uint32_t sv_nsat; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
+    uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
     uint32_t n_supervisor;
 }} {name}_t;
 void {name}_init({name}_t *s);
@@ -130,7 +130,7 @@ class CRegulator:
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_nsat, s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor))
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -196,7 +196,7 @@ def _hexbits(x):
 
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
-STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n", "sv_nsat",
+STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n",
                  "sv_grow", "sv_timer", "sv_dwell", "n_supervisor")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
           "sv_sums", "theta_good", "theta_cand")

@@ -187,7 +187,7 @@ def test_sigterm_during_report_leaves_no_partial_output(tmp_path):
         while time.time() < deadline and not any(p.name.startswith(".rep.ykgen-") for p in tmp_path.iterdir()):
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
-        time.sleep(0.5)
+        time.sleep(0.1)   # inside the writing, which takes longer than this even on a quiet machine
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 143, err

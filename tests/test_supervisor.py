@@ -56,11 +56,13 @@ def test_the_supervised_loop_comes_back_to_the_central_loop_within_1_s(diverging
     steps = reg.status & (STATUS_SV_HOLD | STATUS_SV_ROLLBACK | STATUS_SV_FALLBACK)
     assert steps, hex(reg.status)
     # from the first 50 ms window more than 3 dB above the central loop's, within 1 s every
-    # later 50 ms window is within 3 dB of it (or quieter)
+    # later 250 ms window is within 3 dB of the central loop's (or quieter); a quarter second
+    # spans the beats of the central loop's residual, which the 50 ms windows follow
     w = fs // 20
-    over = [k for k in range(10 * fs, len(e_sup) - w, w) if _rms_db(e_sup, k, k + w) > _rms_db(e_cen, k, k + w) + 3]
-    assert over, "the shift did not disturb the supervised loop at all"
-    assert over[-1] - over[0] < fs, (over[0] / fs, over[-1] / fs)
+    onset = next(k for k in range(10 * fs, len(e_sup) - w, w) if _rms_db(e_sup, k, k + w) > _rms_db(e_cen, k, k + w) + 3)
+    q = fs // 4
+    late = [k for k in range(onset, len(e_sup) - q, w) if _rms_db(e_sup, k, k + q) > _rms_db(e_cen, k, k + q) + 3]
+    assert late and late[-1] < onset + fs, (onset / fs, [x / fs for x in late])
     # and it ends adapting again, as good as on the model
     assert reg.sv_level == SV_ARMED
     assert _rms_db(e_sup, 13 * fs, 15 * fs) < _rms_db(e_cen, 13 * fs, 15 * fs) - 20
@@ -116,7 +118,7 @@ def test_the_bounds_follow_the_plant():
 
 def test_each_step_in_order_and_the_rearm():
     """Bad windows step hold -> rollback -> fallback (theta = 0), one a window; good windows
-    re-arm after the dwell, and a fallback restarts the adaptation; the next fallback in a
+    re-arm after the dwell, a fallback restarts the adaptation, and the next fallback in a
     row waits twice as long."""
     d = D.load_design("strut", ON)
     c = coefficients(d)
@@ -124,38 +126,38 @@ def test_each_step_in_order_and_the_rearm():
     reg = Regulator(c)
     W = sv["window"]
     rng = np.random.default_rng(3)
-    # the regulator in open loop on a tone: its model's prediction y - c never comes true, so
-    # the residual's power over it exceeds the bound once theta has grown
+    # a residual whose power grows by 3.5 dB a window, in open loop: every window from the
+    # third on is a growing one
     levels, thetas = [], []
-    for k in range(60 * W):
-        reg.update(0.05 * np.sin(2 * np.pi * 70.0 * k / d.plant.fs) + 0.002 * rng.standard_normal())
+    for k in range(10 * W):
+        reg.update(0.01 * 1.5 ** (k // W) * rng.standard_normal())
         if (k + 1) % W == 0:
             levels.append(reg.sv_level)
             thetas.append(reg.theta.copy())
     first = levels.index(1)
-    seq = levels[first:]
-    assert 3 in seq, seq
-    top = seq.index(3)
-    # one step at a time, never skipping one, never back before the fallback
-    assert all(b - a in (0, 1) for a, b in zip(seq[:top], seq[1:top + 1])) and 2 in seq[:top], seq
-    assert not np.any(thetas[first + top]), "the fallback sets theta to 0"
-    assert reg.status & 0x38 == 0x38 and reg.n_supervisor >= 3
-    # silence: every window good; the re-arm comes after dwell_windows good windows
-    quiet = []
+    assert first >= sv["growth_windows"] - 1, levels
+    assert levels[first:first + 3] == [1, 2, 3], levels
+    assert not np.any(thetas[first + 2]), "the fallback sets theta to 0"
+    assert reg.status & 0x38 == 0x38 and reg.n_supervisor == 3
+    # the fallback holds while the loop stays bad
+    assert levels[first + 2:] == [3] * len(levels[first + 2:])
+    # sensor noise alone: every window good; the re-arm comes after dwell_windows of them
+    quiet, at_end = [], []
     for k in range((sv["dwell_windows"] + 2) * W):
         reg.update(0.002 * rng.standard_normal())
         if (k + 1) % W == 0:
             quiet.append(reg.sv_level)
-    assert quiet[0] == 3 and quiet[-1] == SV_ARMED, quiet
-    # the good windows at the fallback before the silence count too
-    assert 0 < quiet.count(3) <= sv["dwell_windows"], (quiet.count(3), sv["dwell_windows"])
-    # each fallback in a row doubled the wait, capped at 16 times
-    assert reg.sv_dwell in [m * sv["dwell_windows"] for m in (2, 4, 8, 16)], reg.sv_dwell
+            at_end.append((reg.theta.copy(), list(reg.D)))
+    assert quiet == [3] * (sv["dwell_windows"] - 1) + [0] * 3, quiet
+    # the re-arm after a fallback restarted the adaptation (theta0, P(0)) and doubled the wait
+    theta, Dg = at_end[sv["dwell_windows"] - 1]
+    assert np.array_equal(theta, reg.theta0) and all(x == reg.p0 for x in Dg)
+    assert reg.sv_dwell == 2 * sv["dwell_windows"]
 
 
 def test_the_supervisor_off_is_the_loop_without_it():
-    """supervisor.enabled = false (the default): no supervisor state moves, whatever happens."""
-    d = D.load_design("strut")
+    """supervisor.enabled = false: no supervisor state moves, whatever happens."""
+    d = D.load_design("strut", {"supervisor.enabled": False})
     assert d.supervisor is None and coefficients(d)["supervisor"] is None
     reg = Regulator(coefficients(d))
     for k in range(5000):
