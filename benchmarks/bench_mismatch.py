@@ -70,7 +70,11 @@ def main(argv=None):
     print(f"worst attenuation {worst:.1f} dB; {time.perf_counter() - t0:.1f} s")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"design": d.name, "rows": rows, "worst_attenuation_db": worst}, f, indent=1)
+            json.dump({"design": d.name, "rows": rows, "worst_attenuation_db": worst,
+                       "worst_tone_suppression_db": min(min(r["min_tone_suppression_db"]) for r in rows),
+                       "supervisor_steps": sum(r["supervisor_actions"] for r in rows),
+                       "supervisor_steps_nominal": sum(r["supervisor_actions"] for r in rows if r["mismatch"] == "nominal")},
+                      f, indent=1)
 
 
 if __name__ == "__main__":

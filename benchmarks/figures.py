@@ -106,6 +106,18 @@ def _identify():
     return bench_identify.report(doc), doc
 
 
+def _bench(module, args):
+    """A benchmark script's printed table and its --json document."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    mod = __import__(module)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.json"
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            mod.main(list(args) + ["--json", str(out)])
+        return buf.getvalue(), json.loads(out.read_text())
+
+
 SIZE_TARGETS = ["cortex-m4f", "cortex-m7d", "cortex-m0plus", "rv32imf", "rv32imac"]
 
 SOURCES = {
@@ -124,6 +136,8 @@ SOURCES = {
     "spec-gipsa": lambda: _spec("gipsa"),
     "identify-strut": _identify,
     "robustness-strut": lambda: _cli(["robustness", "strut", "--engine", "c"]),
+    "supervisor-strut": lambda: _bench("bench_supervisor", ["strut", "--seconds", "0.2"]),
+    "mismatch-strut": lambda: _bench("bench_mismatch", ["strut"]),
 }
 
 

@@ -233,6 +233,9 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     if window < 4:
         raise YkgenError(f"the window must hold at least 4 samples, got {window} at {pl.fs:g} Hz", file,
                          "supervisor.window_s")
+    if window < basis.n_q:
+        raise YkgenError(f"the window must hold at least n_q = {basis.n_q} samples, got {window} at {pl.fs:g} Hz",
+                         file, "supervisor.window_s")
     if window > 100000:
         raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")
     f = np.geomspace(max(1e-3 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs * 10), 0.499 * pl.fs, 1500)

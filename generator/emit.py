@@ -256,9 +256,9 @@ def memory(ctx, arrays, consts):
     nine 32-bit words) and the coefficient data."""
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
-    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 5 * nq + ctx["NU_decl"] + 8)
-    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's six
-    ints = 15 * 4
+    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
+    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's eight
+    ints = 17 * 4
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}

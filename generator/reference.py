@@ -242,8 +242,11 @@ class Regulator:
         self.n_resets = 0
         self.hold = 0
         self.sv_sy = self.sv_s0 = self.sv_prev = t(0.0)
-        self.theta_good = np.zeros(self.n_q, t)
-        self.theta_cand = np.zeros(self.n_q, t)
+        # three snapshots of theta in rotation: the good one (sv_slot), the candidate (the
+        # next), and the one each window's end writes (the third); a rotation, not copies
+        self.theta_snap = np.zeros((3, self.n_q), t)
+        self.sv_slot = 0
+        self.sv_flag = 0
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
         self.n_supervisor = 0
@@ -298,8 +301,10 @@ class Regulator:
         else:
             self.sv_grow = 0
         bad = bad or self.sv_grow >= self.sv_grow_windows
-        # theta far beyond any theta* of the design's tones: the adaptation is running away
-        bad = bad or not np.all((self.theta >= -self.sv_theta) & (self.theta <= self.sv_theta))
+        # theta far beyond any theta* of the design's tones (NaN too): the adaptation is
+        # running away
+        bad = bad or self.sv_flag != 0
+        self.sv_flag = 0
         self.sv_prev = self.sv_sy
         self.sv_sy = self.sv_s0 = t(0.0)
         self.sv_n = 0
@@ -311,7 +316,7 @@ class Regulator:
                 if self.sv_level == SV_HOLD:
                     self.status |= STATUS_SV_HOLD
                 elif self.sv_level == SV_ROLLBACK:
-                    self.theta = self.theta_good.copy()
+                    self.theta = self.theta_snap[self.sv_slot].copy()
                     self.status |= STATUS_SV_ROLLBACK
                 else:
                     self.theta = np.zeros(self.n_q, t)
@@ -319,9 +324,9 @@ class Regulator:
             return
         self.sv_timer += 1
         if self.sv_level == SV_ARMED:
-            # a theta becomes the good one after a whole good window of its own
-            self.theta_good = self.theta_cand
-            self.theta_cand = self.theta.copy()
+            # a theta becomes the good one after a whole good window of its own: the candidate
+            # becomes the good one, this window's theta the candidate
+            self.sv_slot = (self.sv_slot + 1) % 3
             if self.sv_timer >= 4 * self.sv_dwell:
                 self.sv_dwell = self.sv_dwell_base
         elif self.sv_timer >= self.sv_dwell:
@@ -393,8 +398,16 @@ class Regulator:
                 self.reset_adaptation()
                 self.status |= STATUS_THETA_RESET
                 self.n_resets = (self.n_resets + 1) & 0xFFFFFFFF
-        if self.sv and self.sv_n == self.sv_window:
-            self._supervise()
+        if self.sv:
+            # theta's bound and its snapshot, one element a sample over the window's last n_q
+            # samples: the window's end then costs little more than any other sample
+            i = self.sv_n - (self.sv_window - self.n_q) - 1
+            if i >= 0:
+                self.theta_snap[(self.sv_slot + 2) % 3, i] = self.theta[i]
+                if not (-self.sv_theta <= self.theta[i] <= self.sv_theta):
+                    self.sv_flag = 1
+            if self.sv_n == self.sv_window:
+                self._supervise()
         # 3. advance the states
         self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()
@@ -418,8 +431,8 @@ class Regulator:
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
             "vf_s": np.array([self.vf_s], t),
             "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev], t),
-            "theta_good": self.theta_good.copy(), "theta_cand": self.theta_cand.copy(),
+            "theta_snap": self.theta_snap.ravel().copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                                 self.phase, self.sv_level, self.sv_n, self.sv_grow,
-                                self.sv_timer, self.sv_dwell, self.n_supervisor], np.uint32),
+                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag], np.uint32),
         }

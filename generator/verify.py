@@ -57,11 +57,11 @@ typedef struct {{
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
     {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; {R} sv_sy; {R} sv_s0; {R} sv_prev;
-    {R} theta_good[{dm['NQ']}]; {R} theta_cand[{dm['NQ']}];
+    {R} theta_snap[{3 * dm['NQ']}];
     int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
     uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
-    uint32_t n_supervisor;
+    uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -130,7 +130,7 @@ class CRegulator:
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor))
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -197,17 +197,16 @@ def _hexbits(x):
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
 STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n",
-                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor")
+                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
-          "sv_sums", "theta_good", "theta_cand")
+          "sv_sums", "theta_snap")
 
 
 def state_sizes(dm):
     """Elements of each LAYOUT field, from the header's dimensions."""
     return {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
             "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
-            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1, "sv_sums": 3, "theta_good": dm["NQ"],
-            "theta_cand": dm["NQ"]}
+            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1, "sv_sums": 3, "theta_snap": 3 * dm["NQ"]}
 
 
 def ref_row(ref, sizes, t):

@@ -16,7 +16,7 @@ from ykgen.verify import random_sequence
 
 FREEZE, RESUME, CLEAR = 1, 2, 3     # 1 and 2 as in verify's random_sequence; 3: clear_status
 FLOAT_KEYS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "p_r", "r", "yq", "vf_s",
-              "sv_sums", "theta_good", "theta_cand")
+              "sv_sums", "theta_snap")
 
 
 @functools.lru_cache(maxsize=None)
