@@ -2,9 +2,12 @@
 case two of a design (default: the built-in strut), the design unchanged, the true plant's
 modal frequencies, dampings and gain scaled and one sample of extra delay. Prints, for each
 mismatch and each segment, the residual's attenuation and the weakest tone's suppression (dB)
-against the regulator off, and the supervisor's actions; asserts nothing.
+against the regulator off, the supervisor's actions, and the worst 1 s window after the first
+second against the same window of the central loop alone (theta = 0, no adaptation): above
+0 dB the adaptive loop did worse than no adaptation there. Asserts nothing.
 
-    python benchmarks/bench_mismatch.py [DESIGN] [--precision P] [--json FILE]
+    python benchmarks/bench_mismatch.py [DESIGN] [--precision P] [--frequency F ...]
+        [--damping D ...] [--gain G ...] [--delay N ...] [--json FILE]
 
 The runs use the generated C compiled on this host (the reference's bits, docs/verify.md).
 """
@@ -16,8 +19,24 @@ import time
 from ykgen import design as D, simulate as S
 from ykgen.verify import compiled
 
-GRID = ([("frequency", v) for v in (0.95, 1.05)] + [("damping", v) for v in (0.5, 2.0)]
-        + [("gain", v) for v in (0.7, 1.4)] + [("delay", 1)])
+import numpy as np
+
+FREQUENCY, DAMPING, GAIN, DELAY = (0.95, 1.05), (0.5, 2.0), (0.7, 1.4), (1,)
+
+
+def grid(frequency=FREQUENCY, damping=DAMPING, gain=GAIN, delay=DELAY):
+    return ([("frequency", v) for v in frequency] + [("damping", v) for v in damping]
+            + [("gain", v) for v in gain] + [("delay", int(v)) for v in delay])
+
+
+def worst_window_db(e, e_central, fs):
+    """The largest RMS ratio (dB) of 1 s windows, every 0.1 s after the first second."""
+    n, step = int(fs), max(1, int(fs // 10))
+    out = -np.inf
+    for k in range(n, len(e) - n + 1, step):
+        a, b = np.sqrt(np.mean(e[k:k + n] ** 2)), np.sqrt(np.mean(e_central[k:k + n] ** 2))
+        out = max(out, 20 * np.log10(a / b))
+    return float(out)
 
 
 def apply(sc, kind, value):
@@ -34,18 +53,23 @@ def apply(sc, kind, value):
     return sc
 
 
-def measure(design, precision=None):
+def measure(design, precision=None, mismatches=None):
     make = compiled(design, precision)
     rows = []
-    for kind, value in [("nominal", 1.0)] + GRID:
+    for kind, value in [("nominal", 1.0)] + (grid() if mismatches is None else mismatches):
         for name in ("case1", "case2"):
+            sc = apply(S.scenario(design, name), kind, value)
             reg = make()
-            r = S.run(design, apply(S.scenario(design, name), kind, value), precision, regulator=reg)
+            r = S.run(design, sc, precision, regulator=reg)
+            central = make()
+            central.set_adaptation(False)
+            rc = S.run(design, sc, precision, regulator=central)
             segs = r.metrics["segments"]
             rows.append({"mismatch": kind, "value": value, "scenario": name,
                          "attenuation_db": [-s["attenuation_db"] for s in segs],
                          "min_tone_suppression_db": [s["min_tone_suppression_db"] for s in segs],
-                         "supervisor_actions": int(getattr(reg, "n_supervisor", 0))})
+                         "supervisor_actions": int(getattr(reg, "n_supervisor", 0)),
+                         "worst_window_over_central_db": worst_window_db(r.e, rc.e, r.fs)})
     return rows
 
 
@@ -53,19 +77,24 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("design", nargs="?", default="strut")
     ap.add_argument("--precision", default=None)
+    ap.add_argument("--frequency", type=float, nargs="*", default=list(FREQUENCY))
+    ap.add_argument("--damping", type=float, nargs="*", default=list(DAMPING))
+    ap.add_argument("--gain", type=float, nargs="*", default=list(GAIN))
+    ap.add_argument("--delay", type=int, nargs="*", default=list(DELAY))
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     d = D.load_design(a.design)
     t0 = time.perf_counter()
-    rows = measure(d, a.precision)
+    rows = measure(d, a.precision, grid(a.frequency, a.damping, a.gain, a.delay))
     print(f"design {d.name}: case one and case two on perturbed true plants "
           f"(attenuation / weakest tone's suppression, dB, per segment)")
-    print("| mismatch | value | scenario | attenuation | weakest tone | supervisor actions |")
-    print("|---|---|---|---|---|---|")
+    print("| mismatch | value | scenario | attenuation | weakest tone | supervisor actions | worst 1 s over central |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         att = " ".join(f"{x:.1f}" for x in r["attenuation_db"])
         sup = " ".join(f"{x:.1f}" for x in r["min_tone_suppression_db"])
-        print(f"| {r['mismatch']} | {r['value']:g} | {r['scenario']} | {att} | {sup} | {r['supervisor_actions']} |")
+        print(f"| {r['mismatch']} | {r['value']:g} | {r['scenario']} | {att} | {sup} | {r['supervisor_actions']} | "
+              f"{r['worst_window_over_central_db']:.1f} dB |")
     worst = min(min(r["attenuation_db"]) for r in rows)
     print(f"worst attenuation {worst:.1f} dB; {time.perf_counter() - t0:.1f} s")
     if a.json:
@@ -73,7 +102,8 @@ def main(argv=None):
             json.dump({"design": d.name, "rows": rows, "worst_attenuation_db": worst,
                        "worst_tone_suppression_db": min(min(r["min_tone_suppression_db"]) for r in rows),
                        "supervisor_steps": sum(r["supervisor_actions"] for r in rows),
-                       "supervisor_steps_nominal": sum(r["supervisor_actions"] for r in rows if r["mismatch"] == "nominal")},
+                       "supervisor_steps_nominal": sum(r["supervisor_actions"] for r in rows if r["mismatch"] == "nominal"),
+                       "worst_window_over_central_db": max(r["worst_window_over_central_db"] for r in rows)},
                       f, indent=1)
 
 

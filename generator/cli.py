@@ -97,9 +97,18 @@ def cmd_robustness(args):
             raise YkgenError(f"--plot: '{args.plot}' must be a .png file")
         check_new_or_own(args.plot)
     d = load_design(args.design, _overrides(args))
-    rows, n_theta = mismatch.robustness_map(d, compiled(d) if args.engine == "c" else None)
+    if args.closed_loop and d.supervisor is None:
+        raise YkgenError("--closed-loop compares the loop with and without the supervisor: this design has "
+                         "[supervisor] enabled = false")
+    make = compiled(d) if args.engine == "c" or args.closed_loop else None
+    rows, n_theta = mismatch.robustness_map(d, make if args.engine == "c" else None)
     print(f"design {d.name}: the loop on a true plant that differs from the model; 'frozen' is the worst of the "
           f"{n_theta} theta values the adaptation reaches on case one and case two (no supervisor)")
+    if args.closed_loop:
+        import dataclasses
+        mismatch.closed_loop(d, rows, make, compiled(dataclasses.replace(d, supervisor=None)))
+        print(f"closed loop: case two on each true plant, the worst 1 s window after the first second over the "
+              f"central loop alone's (more than {mismatch.OVER_DB:g} dB: worse than no adaptation)")
     print(mismatch.markdown(rows))
     if args.plot:
         mismatch.plot(rows, args.plot)
@@ -411,6 +420,9 @@ def build_parser():
     _design_args(s)
     s.add_argument("--engine", choices=("reference", "c"), default="reference",
                    help="what runs the regulator for the theta values reached (as for simulate)")
+    s.add_argument("--closed-loop", action="store_true",
+                   help="also run case two on each true plant with and without the supervisor (the generated C "
+                        "compiled on this host) and compare it with the central loop alone")
     s.add_argument("--plot", metavar="FILE", help="also plot the map to FILE (a new .png)")
     _json_arg(s, "the map")
     g = _command(sub, "generate", cmd_generate, "emit the C99 regulator (NAME.h, NAME.c, ykrt.h, NAME.json, ...)")

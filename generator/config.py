@@ -242,6 +242,7 @@ SCHEMA = {
         "growth_db": (_num(0, 60, lo_open=True), 3.0),
         "growth_windows": (_num(1, 1000, integer=True), 3),
         "theta_factor": (_num(1, 1e6), 10.0),
+        "ratio_windows": (_num(1, 1000, integer=True), 2),
         "dwell_s": (_num(0, 3600, lo_open=True), 1.0),
     },
     "simulation": {

@@ -254,7 +254,7 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     dwell = max(1, int(np.ceil(s["dwell_s"] * pl.fs / window)))
     return {"window": window, "kappa": kappa, "floor": kappa * window * noise ** 2,
             "growth": 10 ** (s["growth_db"] / 10), "growth_windows": int(s["growth_windows"]),
-            "theta_watch": s["theta_factor"] * max(th_max, 1e-6),
+            "theta_watch": s["theta_factor"] * max(th_max, 1e-6), "ratio_windows": int(s["ratio_windows"]),
             "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * np.log10(ratio)}
 
 

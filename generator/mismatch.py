@@ -68,26 +68,80 @@ def robustness_map(design, make_regulator=None):
     return rows, len(thetas)
 
 
+#: the closed-loop check: a 1 s window is "over" the central loop alone when its residual's RMS
+#: is more than this above the same window's with theta = 0 and no adaptation
+OVER_DB = 3.0
+
+
+def worst_window_db(e, e_central, fs):
+    """The largest RMS ratio (dB) of the 1 s windows, every 0.1 s after the first second."""
+    n, step = int(round(fs)), max(1, int(round(fs / 10)))
+    worst = -np.inf
+    for k in range(n, len(e) - n + 1, step):
+        a, b = np.sqrt(np.mean(e[k:k + n] ** 2)), np.sqrt(np.mean(e_central[k:k + n] ** 2))
+        worst = max(worst, 20 * np.log10(a / b))
+    return float(worst)
+
+
+def closed_loop(design, rows, make_supervised, make_unsupervised, scenario="case2"):
+    """Adds to each row the closed-loop run of ``scenario`` on that true plant, with and
+    without the supervisor: the worst 1 s window over the central loop alone's (dB)."""
+    base = S.scenario(design, scenario)
+    for r, (_, _, apply) in zip(rows, mismatches(design)):
+        sc = copy.copy(base)
+        sc.mismatch = dict(base.mismatch)
+        apply(sc)
+        central = make_unsupervised()
+        central.set_adaptation(False)
+        e_c = S.run(design, sc, regulator=central).e
+        for key, make in (("with_supervisor_db", make_supervised), ("without_supervisor_db", make_unsupervised)):
+            r[key] = worst_window_db(S.run(design, sc, regulator=make()).e, e_c, design.plant.fs)
+    return rows
+
+
 def markdown(rows):
-    lines = ["| mismatch | value | central loop max abs(pole) | frozen loops, worst | holds |", "|---|---|---|---|---|"]
+    closed = "with_supervisor_db" in rows[0]
+    head = "| mismatch | value | central loop max abs(pole) | frozen loops, worst | holds |"
+    if closed:
+        head += " worst 1 s over the central loop, without / with the supervisor |"
+    lines = [head, "|---|---|---|---|---|" + ("---|" if closed else "")]
     for r in rows:
-        lines.append(f"| {r['mismatch']} | {r['value']:g} | {r['central_radius']:.6f} | {r['frozen_radius']:.6f} | "
-                     f"{'yes' if r['holds'] else 'NO'} |")
+        line = (f"| {r['mismatch']} | {r['value']:g} | {r['central_radius']:.6f} | {r['frozen_radius']:.6f} | "
+                f"{'yes' if r['holds'] else 'NO'} |")
+        if closed:
+            line += f" {r['without_supervisor_db']:+.1f} / {r['with_supervisor_db']:+.1f} dB |"
+        lines.append(line)
     return "\n".join(lines)
 
 
 def plot(rows, path):
+    """The map, one panel a kind of mismatch: the largest |pole| of the central and the worst
+    frozen loop; with the closed-loop runs, a second row of panels with their worst 1 s window
+    over the central loop alone, with and without the supervisor."""
     from .report import _plt, _save
     plt = _plt()
     kinds = list(dict.fromkeys(r["mismatch"] for r in rows))
-    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 3.2), sharey=True)
-    for ax, k in zip(np.atleast_1d(axes), kinds):
+    closed = "with_supervisor_db" in rows[0]
+    n_rows = 2 if closed else 1
+    fig, axes = plt.subplots(n_rows, len(kinds), figsize=(3.2 * len(kinds), 3.2 * n_rows), sharey="row",
+                             squeeze=False)
+    for j, k in enumerate(kinds):
         rs = [r for r in rows if r["mismatch"] == k]
         x = [r["value"] for r in rs]
+        ax = axes[0, j]
         ax.plot(x, [r["central_radius"] for r in rs], "o-", label="central loop")
         ax.plot(x, [r["frozen_radius"] for r in rs], "s-", label="frozen, worst theta")
         ax.axhline(1.0, color="C3", ls="--", lw=0.8)
         ax.set(title=k, xlabel="value")
-    np.atleast_1d(axes)[0].set_ylabel("largest |pole|")
-    np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=8)
+        if closed:
+            b = axes[1, j]
+            b.plot(x, [r["without_supervisor_db"] for r in rs], "o-", label="without supervisor")
+            b.plot(x, [r["with_supervisor_db"] for r in rs], "s-", label="with supervisor")
+            b.axhline(OVER_DB, color="C3", ls="--", lw=0.8)
+            b.set(xlabel="value")
+    axes[0, 0].set_ylabel("largest |pole|")
+    axes[0, 0].legend(loc="lower left", fontsize=8)
+    if closed:
+        axes[1, 0].set_ylabel("worst 1 s over central (dB)")
+        axes[1, 0].legend(loc="upper left", fontsize=8)
     _save(fig, path)

@@ -220,6 +220,7 @@ class Regulator:
             self.sv_growth = t(sv["growth"])
             self.sv_theta = t(sv["theta_watch"])
             self.sv_grow_windows = int(sv["growth_windows"])
+            self.sv_ratio_windows = int(sv["ratio_windows"])
             self.sv_dwell_base = int(sv["dwell_windows"])
             self.sv_dwell_max = int(sv["dwell_max_windows"])
         self.adapt = True
@@ -247,6 +248,7 @@ class Regulator:
         self.theta_snap = np.zeros((3, self.n_q), t)
         self.sv_slot = 0
         self.sv_flag = 0
+        self.sv_over = 0
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
         self.n_supervisor = 0
@@ -295,7 +297,13 @@ class Regulator:
     def _supervise(self):
         """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
         t = self.t
-        bad = self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        # the residual above the central loop's, for ratio_windows windows in a row: one window
+        # is what an abrupt end of the disturbance costs while Q's output dies away
+        if self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor:
+            self.sv_over += 1
+        else:
+            self.sv_over = 0
+        bad = self.sv_over >= self.sv_ratio_windows
         if self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor:
             self.sv_grow += 1
         else:
@@ -434,5 +442,5 @@ class Regulator:
             "theta_snap": self.theta_snap.ravel().copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                                 self.phase, self.sv_level, self.sv_n, self.sv_grow,
-                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag], np.uint32),
+                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over], np.uint32),
         }

@@ -163,3 +163,47 @@ def test_the_supervisor_off_is_the_loop_without_it():
     for k in range(5000):
         reg.update(0.05 * np.sin(0.2 * k))
     assert reg.n_supervisor == 0 and reg.sv_level == 0 and reg.status & 0x38 == 0
+
+
+def test_the_worst_window_measure():
+    """mismatch.worst_window_db: 1 s windows after the first second, the largest RMS ratio."""
+    from ykgen import mismatch
+    fs = 100.0
+    rng = np.random.default_rng(1)
+    e_c = rng.standard_normal(500)
+    e = e_c.copy()
+    assert mismatch.worst_window_db(e, e_c, fs) == pytest.approx(0.0, abs=1e-12)
+    e[300:350] *= 10.0       # half a second ten times louder: that window's power ratio
+    expect = 10 * np.log10((np.sum(e_c[250:350] ** 2) - np.sum(e_c[300:350] ** 2) + 100 * np.sum(e_c[300:350] ** 2))
+                           / np.sum(e_c[250:350] ** 2))
+    got = mismatch.worst_window_db(e, e_c, fs)
+    assert got >= expect - 1e-9 and got > 10.0
+    e2 = e_c.copy()
+    e2[:100] *= 100.0        # the first second does not count
+    assert mismatch.worst_window_db(e2, e_c, fs) < 1e-9
+
+
+def test_closed_loop_rows_say_where_the_loop_is_worse_than_the_central_one():
+    """mismatch.closed_loop runs case two on the row's true plant with and without the
+    supervisor: with the strut's modes 10 % low (the frozen-loop map says NO) the loop holds in
+    closed loop, both runs more than 10 dB below the central loop alone's worst window."""
+    import dataclasses
+    from ykgen import mismatch
+    d = D.load_design("strut")
+    rows, _ = mismatch.robustness_map(d, compiled(d))
+    assert not rows[1]["holds"]
+    make = compiled(d)
+    mismatch.closed_loop(d, rows[:2], make, compiled(dataclasses.replace(d, supervisor=None)))
+    r09 = rows[1]
+    assert r09["value"] == 0.9
+    assert r09["with_supervisor_db"] < -10 and r09["without_supervisor_db"] < -10
+    assert "without / with the supervisor" in mismatch.markdown(rows[:2])
+
+
+def test_closed_loop_without_a_supervisor_is_a_clear_error(tmp_path, capsys):
+    from ykgen.cli import main
+    f = tmp_path / "d.toml"
+    f.write_text('[plant]\nexample = "strut"\n\n[supervisor]\nenabled = false\n')
+    assert main(["robustness", str(f), "--engine", "c", "--closed-loop"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "enabled = false" in err[0] and "Traceback" not in err[0]
