@@ -257,8 +257,8 @@ def memory(ctx, arrays, consts):
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
-    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's nine
-    ints = 18 * 4
+    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's eleven
+    ints = 20 * 4
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}

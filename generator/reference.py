@@ -30,6 +30,8 @@ STATUS_SV_ROLLBACK = 0x10
 STATUS_SV_FALLBACK = 0x20
 #: the supervisor's levels: armed, adaptation held, theta rolled back, theta = 0
 SV_ARMED, SV_HOLD, SV_ROLLBACK, SV_FALLBACK = 0, 1, 2, 3
+#: a window's verdict, until the step it calls for: none pending, good, bad, neutral
+SV_NONE, SV_GOOD, SV_BAD, SV_NEUTRAL = 0, 1, 2, 3
 
 
 def seq_dot(a, x):
@@ -249,6 +251,8 @@ class Regulator:
         self.sv_slot = 0
         self.sv_flag = 0
         self.sv_over = 0
+        self.sv_skip = 0
+        self.sv_pending = SV_NONE
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
         self.n_supervisor = 0
@@ -309,6 +313,14 @@ class Regulator:
         else:
             self.sv_grow = 0
         bad = bad or self.sv_grow >= self.sv_grow_windows
+        neutral = self.sv_skip > 0
+        if neutral:
+            # a window with a rejected measurement, or the one after it: the command was 0 and
+            # the observer coasted, so the residual says nothing about the loop; only theta's
+            # bound counts, and the window counts neither as bad nor as good
+            self.sv_skip -= 1
+            self.sv_over = self.sv_grow = 0
+            bad = False
         # theta far beyond any theta* of the design's tones (NaN too): the adaptation is
         # running away
         bad = bad or self.sv_flag != 0
@@ -316,7 +328,15 @@ class Regulator:
         self.sv_prev = self.sv_sy
         self.sv_sy = self.sv_s0 = t(0.0)
         self.sv_n = 0
-        if bad:
+        # the verdict is acted on at the next window's first valid sample: the work of a
+        # window's end is split over two samples, which halves its worst sample's cost
+        self.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+
+    def _act(self):
+        """The supervisor's step on the last window's verdict, at the next window's first sample."""
+        t = self.t
+        verdict, self.sv_pending = self.sv_pending, SV_NONE
+        if verdict == SV_BAD:
             self.sv_timer = 0
             if self.sv_level < SV_FALLBACK:
                 self.sv_level += 1
@@ -329,6 +349,8 @@ class Regulator:
                 else:
                     self.theta = np.zeros(self.n_q, t)
                     self.status |= STATUS_SV_FALLBACK
+            return
+        if verdict == SV_NEUTRAL:
             return
         self.sv_timer += 1
         if self.sv_level == SV_ARMED:
@@ -353,6 +375,8 @@ class Regulator:
         #    samples after the last bad one, while the observer re-converges
         if not np.isfinite(y) or y > self.y_max or y < -self.y_max:
             self.status |= STATUS_INVALID_INPUT
+            if self.sv:
+                self.sv_skip = 2
             self.n_invalid = (self.n_invalid + 1) & 0xFFFFFFFF
             self.hold = self.holdoff
             self.xh = self.obs.advance(self.xh, [(self.obs_B, self.u), (self.obs_L, self.t(0.0))])
@@ -416,6 +440,8 @@ class Regulator:
                     self.sv_flag = 1
             if self.sv_n == self.sv_window:
                 self._supervise()
+            elif self.sv_n == 1 and self.sv_pending:
+                self._act()
         # 3. advance the states
         self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()
@@ -442,5 +468,5 @@ class Regulator:
             "theta_snap": self.theta_snap.ravel().copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                                 self.phase, self.sv_level, self.sv_n, self.sv_grow,
-                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over], np.uint32),
+                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over, self.sv_skip, self.sv_pending], np.uint32),
         }

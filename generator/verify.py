@@ -61,7 +61,7 @@ typedef struct {{
     int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
     uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
-    uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over;
+    uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over; uint32_t sv_skip; uint32_t sv_pending;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -130,7 +130,7 @@ class CRegulator:
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over))
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -197,7 +197,7 @@ def _hexbits(x):
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
 STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n",
-                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over")
+                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over", "sv_skip", "sv_pending")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
           "sv_sums", "theta_snap")
 

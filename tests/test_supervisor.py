@@ -131,7 +131,7 @@ def test_each_step_in_order_and_the_rearm():
     levels, thetas = [], []
     for k in range(10 * W):
         reg.update(0.01 * 1.5 ** (k // W) * rng.standard_normal())
-        if (k + 1) % W == 0:
+        if k % W == 0:   # each window's verdict is acted on at the next window's first sample
             levels.append(reg.sv_level)
             thetas.append(reg.theta.copy())
     first = levels.index(1)
@@ -145,12 +145,12 @@ def test_each_step_in_order_and_the_rearm():
     quiet, at_end = [], []
     for k in range((sv["dwell_windows"] + 2) * W):
         reg.update(0.002 * rng.standard_normal())
-        if (k + 1) % W == 0:
+        if k % W == 0:
             quiet.append(reg.sv_level)
             at_end.append((reg.theta.copy(), list(reg.D)))
-    assert quiet == [3] * (sv["dwell_windows"] - 1) + [0] * 3, quiet
+    assert quiet == [3] * sv["dwell_windows"] + [0] * 2, quiet
     # the re-arm after a fallback restarted the adaptation (theta0, P(0)) and doubled the wait
-    theta, Dg = at_end[sv["dwell_windows"] - 1]
+    theta, Dg = at_end[sv["dwell_windows"]]
     assert np.array_equal(theta, reg.theta0) and all(x == reg.p0 for x in Dg)
     assert reg.sv_dwell == 2 * sv["dwell_windows"]
 
