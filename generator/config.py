@@ -196,9 +196,9 @@ SCHEMA = {
     "central": {
         "reference_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
         "reference_damping": (_num(1e-4, 1, hi_open=True), 0.6),
-        "control_weight": (_num(1e-12, 1e12), 2e-3),
+        "control_weight": (_num(1e-12, 1e12), 1.0),
         "band_snr": (_num(0, 1e12), 1000.0),
-        "input_noise_snr": (_num(0, 1e12), 1.0),
+        "input_noise_snr": (_num(0, 1e12), 1000.0),
         "observer_time_constant_s": (_num(0, 1e4, lo_open=True), None),
         "regulator_time_constant_s": (_num(0, 1e4, lo_open=True), None),
     },

@@ -65,3 +65,20 @@ def test_a_high_order_transfer_function_says_why_it_is_refused():
     tf, _, tones, _ = random_family(0)
     with pytest.raises(YkgenError, match="transfer function of order .*state space"):
         D.from_model(tf, overrides={"youla.tones_hz": tones})
+
+
+def test_default_central_loops_hold_five_percent_mode_shifts():
+    """The default central loop (control weight 1, input noise 1000: docs/design-file.md) on
+    plants it was not tuned on stays stable with every lightly damped mode shifted by -5 % to
+    +5 %; with the earlier defaults (2e-3, 1) 1 of these 5 did."""
+    from ykgen import youla
+    from ykgen.plant import perturbed
+    n = 0
+    for seed in range(5):
+        tf, ss, tones, fs = random_family(seed)
+        d = D.from_model(ss, overrides={"youla.tones_hz": tones, "simulation.noise_std": 0.01, "name": f"rp{seed}"})
+        radii = [youla.frozen_loop_radius(perturbed(d.G, s), d.central, d.basis, d.Fz, np.zeros(d.basis.n_q))
+                 for s in (0.95, 0.97, 1.03, 1.05)]
+        assert max(radii) < 1.0, (seed, radii)
+        n += 1
+    assert n == 5

@@ -12,13 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
-#include "soak.h"
-
-static unsigned long long rng = 88172645463325252ull;
-static double urand(void) { rng ^= rng << 13; rng ^= rng >> 7; rng ^= rng << 17; return (double)(rng >> 11) / 9007199254740992.0; }
-static double nrand(void) { double u = urand() + 1e-300, v = urand(); return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v); }
-
-static int finite_all(const soak_real_t *x, int n) { int i; for (i = 0; i < n; ++i) { if (!((x[i] - x[i]) == 0)) return 0; } return 1; }
+#include "soak_common.h"
 
 int main(int argc, char **argv)
 {

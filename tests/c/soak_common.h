@@ -1,0 +1,13 @@
+/* What the soaks share: a xorshift generator (the same sequence on every host, unlike rand())
+   and the finiteness check of the regulator's real-typed state (written so that NaN fails it). */
+#ifndef SOAK_COMMON_H
+#define SOAK_COMMON_H
+#include <math.h>
+#include "soak.h"
+
+static unsigned long long rng = 88172645463325252ull;
+static double urand(void) { rng ^= rng << 13; rng ^= rng >> 7; rng ^= rng << 17; return (double)(rng >> 11) / 9007199254740992.0; }
+static double nrand(void) { double u = urand() + 1e-300, v = urand(); return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v); }
+
+static int finite_all(const soak_real_t *x, int n) { int i; for (i = 0; i < n; ++i) { if (!((x[i] - x[i]) == 0)) return 0; } return 1; }
+#endif
