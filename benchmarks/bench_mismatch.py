@@ -53,7 +53,7 @@ def apply(sc, kind, value):
     return sc
 
 
-def measure(design, precision=None, mismatches=None):
+def measure(design, precision=None, mismatches=None, central=True):
     make = compiled(design, precision)
     rows = []
     for kind, value in [("nominal", 1.0)] + (grid() if mismatches is None else mismatches):
@@ -61,15 +61,17 @@ def measure(design, precision=None, mismatches=None):
             sc = apply(S.scenario(design, name), kind, value)
             reg = make()
             r = S.run(design, sc, precision, regulator=reg)
-            central = make()
-            central.set_adaptation(False)
-            rc = S.run(design, sc, precision, regulator=central)
+            worst = None
+            if central:
+                alone = make()
+                alone.set_adaptation(False)
+                worst = worst_window_db(r.e, S.run(design, sc, precision, regulator=alone).e, r.fs)
             segs = r.metrics["segments"]
             rows.append({"mismatch": kind, "value": value, "scenario": name,
                          "attenuation_db": [-s["attenuation_db"] for s in segs],
                          "min_tone_suppression_db": [s["min_tone_suppression_db"] for s in segs],
                          "supervisor_actions": int(getattr(reg, "n_supervisor", 0)),
-                         "worst_window_over_central_db": worst_window_db(r.e, rc.e, r.fs)})
+                         "worst_window_over_central_db": worst})
     return rows
 
 
@@ -81,11 +83,12 @@ def main(argv=None):
     ap.add_argument("--damping", type=float, nargs="*", default=list(DAMPING))
     ap.add_argument("--gain", type=float, nargs="*", default=list(GAIN))
     ap.add_argument("--delay", type=int, nargs="*", default=list(DELAY))
+    ap.add_argument("--no-central", action="store_true", help="skip the runs of the central loop alone")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     d = D.load_design(a.design)
     t0 = time.perf_counter()
-    rows = measure(d, a.precision, grid(a.frequency, a.damping, a.gain, a.delay))
+    rows = measure(d, a.precision, grid(a.frequency, a.damping, a.gain, a.delay), central=not a.no_central)
     print(f"design {d.name}: case one and case two on perturbed true plants "
           f"(attenuation / weakest tone's suppression, dB, per segment)")
     print("| mismatch | value | scenario | attenuation | weakest tone | supervisor actions | worst 1 s over central |")
@@ -93,8 +96,9 @@ def main(argv=None):
     for r in rows:
         att = " ".join(f"{x:.1f}" for x in r["attenuation_db"])
         sup = " ".join(f"{x:.1f}" for x in r["min_tone_suppression_db"])
+        w = r["worst_window_over_central_db"]
         print(f"| {r['mismatch']} | {r['value']:g} | {r['scenario']} | {att} | {sup} | {r['supervisor_actions']} | "
-              f"{r['worst_window_over_central_db']:.1f} dB |")
+              f"{'-' if w is None else f'{w:.1f} dB'} |")
     worst = min(min(r["attenuation_db"]) for r in rows)
     print(f"worst attenuation {worst:.1f} dB; {time.perf_counter() - t0:.1f} s")
     if a.json:
@@ -103,7 +107,9 @@ def main(argv=None):
                        "worst_tone_suppression_db": min(min(r["min_tone_suppression_db"]) for r in rows),
                        "supervisor_steps": sum(r["supervisor_actions"] for r in rows),
                        "supervisor_steps_nominal": sum(r["supervisor_actions"] for r in rows if r["mismatch"] == "nominal"),
-                       "worst_window_over_central_db": max(r["worst_window_over_central_db"] for r in rows)},
+                       "worst_window_over_central_db": max((r["worst_window_over_central_db"] for r in rows
+                                                            if r["worst_window_over_central_db"] is not None),
+                                                           default=None)},
                       f, indent=1)
 
 

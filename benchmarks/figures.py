@@ -137,7 +137,7 @@ SOURCES = {
     "identify-strut": _identify,
     "robustness-strut": lambda: _cli(["robustness", "strut", "--engine", "c"]),
     "supervisor-strut": lambda: _bench("bench_supervisor", ["strut", "--seconds", "0.2"]),
-    "mismatch-strut": lambda: _bench("bench_mismatch", ["strut"]),
+    "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
 }
 
 

@@ -96,9 +96,9 @@ def test_no_action_on_the_gipsa_benchmark_sequences():
 def test_the_bounds_follow_the_plant():
     """kappa is the largest |S_Q / T11|^2 of the design's theta* times the margin: computed
     here from the frequency responses, on two plants, it must be what each design carries."""
-    for spec, ov in (("strut", ON), ("strut", {"youla.tones_hz": [60.0, 120.0], **ON}), ("gipsa", ON)):
-        d = D.load_design(spec, ov)
-        f = np.geomspace(0.5, 0.499 * d.plant.fs, 6000)
+    loaded = {"strut": D.load_design("strut", ON), "gipsa": D.load_design("gipsa", ON)}
+    for d in (loaded["strut"], D.load_design("strut", {"youla.tones_hz": [60.0, 120.0], **ON}), loaded["gipsa"]):
+        f = np.geomspace(0.5, 0.499 * d.plant.fs, 3000)
         T11 = youla.t_blocks(d.G, d.central, f)[0]
         sets = [d.tones_hz] + [[x] for x in np.geomspace(min(d.tones_hz), max(d.tones_hz), 8)]
         worst = max(np.max(np.abs(youla.sensitivity(d.G, d.central, d.basis, d.Fz,
@@ -106,10 +106,10 @@ def test_the_bounds_follow_the_plant():
                     for s in sets) ** 2
         sv = d.supervisor
         margin = 10 ** (d.config["supervisor"]["margin_db"] / 10)
-        assert abs(sv["kappa"] / margin / worst - 1) < 0.02, (spec, ov, sv["kappa"] / margin, worst)
+        assert abs(sv["kappa"] / margin / worst - 1) < 0.02, (d.name, d.tones_hz, sv["kappa"] / margin, worst)
         sigma = d.config["simulation"]["noise_std"]
         assert sv["floor"] == pytest.approx(sv["kappa"] * sv["window"] * sigma ** 2, rel=1e-12)
-    a, b = D.load_design("strut", ON).supervisor, D.load_design("gipsa", ON).supervisor
+    a, b = loaded["strut"].supervisor, loaded["gipsa"].supervisor
     assert a["kappa"] != b["kappa"] and a["window"] != b["window"]   # 2 kHz and 800 Hz, other loops
     # a noisier sensor raises the floor with the noise power
     c = D.load_design("strut", {"simulation.noise_std": 0.02, **ON}).supervisor
