@@ -2,6 +2,7 @@
 diverges on a mismatched plant, brings the residual back to the central loop's, stays quiet on
 the nominal runs, and takes its bounds from the design."""
 import copy
+import functools
 
 import numpy as np
 import pytest
@@ -12,6 +13,17 @@ from ykgen.reference import (STATUS_SV_FALLBACK, STATUS_SV_HOLD, STATUS_SV_ROLLB
 from ykgen.verify import compiled
 
 pytestmark = pytest.mark.slow
+
+
+@functools.lru_cache(maxsize=None)
+def _design(spec, overrides=()):
+    return D.load_design(spec, dict(overrides))
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(spec, overrides=()):
+    """The design's C, compiled once for this module (its make())."""
+    return compiled(_design(spec, overrides))
 
 # The paper's P(0) = 1000 on the strut with one sample of unmodelled delay: after case two's
 # second tone step (10 s) the unsupervised loop diverges for about 3 s (measured below).
@@ -34,7 +46,7 @@ def diverging():
     d = D.load_design("strut", DIVERGING)
     sc = _with(S.scenario(d, "case2"), extra_delay=1)
     make = compiled(d)
-    off = compiled(D.load_design("strut", dict(DIVERGING, **{"supervisor.enabled": False})))
+    off = _compiled("strut", tuple(sorted(dict(DIVERGING, **{"supervisor.enabled": False}).items())))
     runs = {}
     for what, mk in (("supervised", make), ("unsupervised", off), ("central", off)):
         reg = mk()
@@ -70,8 +82,8 @@ def test_the_supervised_loop_comes_back_to_the_central_loop_within_1_s(diverging
 
 @pytest.mark.parametrize("spec,names", [("strut", ("case1", "case2")), ("gipsa", ("case1", "case2"))])
 def test_no_action_on_the_nominal_runs(spec, names):
-    d = D.load_design(spec, ON)
-    make = compiled(d)
+    d = _design(spec, tuple(ON.items()))
+    make = _compiled(spec, tuple(ON.items()))
     for name in names:
         reg = make()
         S.run(d, S.scenario(d, name), regulator=reg)
@@ -80,8 +92,8 @@ def test_no_action_on_the_nominal_runs(spec, names):
 
 def test_no_action_on_the_gipsa_benchmark_sequences():
     from ykgen import spec
-    d = D.load_design("gipsa", ON)
-    make = compiled(d)
+    d = _design("gipsa", tuple(ON.items()))
+    make = _compiled("gipsa", tuple(ON.items()))
     regs = []
 
     def counted():
@@ -189,10 +201,10 @@ def test_closed_loop_rows_say_where_the_loop_is_worse_than_the_central_one():
     than 10 dB below the central loop alone's worst window."""
     import dataclasses
     from ykgen import mismatch
-    d = D.load_design("strut")
+    d = _design("strut", tuple(ON.items()))
     rows = [{"mismatch": k, "value": v, "central_radius": 0.0, "frozen_radius": 0.0, "holds": False}
             for k, v, _ in mismatch.mismatches(d)[:2]]
-    make = compiled(d)
+    make = _compiled("strut", tuple(ON.items()))
     mismatch.closed_loop(d, rows[:2], make, compiled(dataclasses.replace(d, supervisor=None)))
     r09 = rows[1]
     assert r09["value"] == 0.9
