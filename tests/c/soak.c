@@ -43,9 +43,7 @@ int main(int argc, char **argv)
         if (fault_left > 0) {
             fault_left--;
             switch (fault_kind) {
-            case 0: y = NAN; bad = 1; break;
-            case 1: y = (urand() < 0.5) ? INFINITY : -INFINITY; bad = 1; break;
-            case 2: if (urand() < 0.01) { y = 100.0 * SOAK_MEASUREMENT_LIMIT; bad = 1; } break;
+            case 0: case 1: case 2: y = invalid_measurement(fault_kind, y, &bad); break;
             case 3: y = stuck; break;
             case 4: y = 0.002 * nrand(); break;          /* no disturbance at all */
             default: y = 0.9 * SOAK_MEASUREMENT_LIMIT * sin(ph[0]); break;  /* saturating */

@@ -20,7 +20,6 @@ int main(int argc, char **argv)
     double x[PLANT_N] = {0}, xn[PLANT_N], max_e = 0, sum_e2 = 0, sum_d2 = 0;
     long fault_left = 0, faults = 0, invalid = 0;
     int fault_kind = 0, i, j, q;
-    soak_real_t stuck = 0;
     static soak_t s;
     soak_init(&s);
     for (k = 0; k < n; ++k) {
@@ -47,15 +46,7 @@ int main(int argc, char **argv)
         if (fabs(y) > max_e) max_e = fabs(y);
         if (fault_left > 0) {
             fault_left--;
-            switch (fault_kind) {
-            case 0: y = NAN; bad = 1; break;
-            case 1: y = (urand() < 0.5) ? INFINITY : -INFINITY; bad = 1; break;
-            case 2: if (urand() < 0.01) { y = 100.0 * SOAK_MEASUREMENT_LIMIT; bad = 1; } break;
-            case 3: y = stuck; break;
-            default: break;
-            }
-        } else {
-            stuck = (soak_real_t)y;
+            y = invalid_measurement(fault_kind, y, &bad);   /* kind 4, the silence, is in d */
         }
         invalid += bad;
         {
