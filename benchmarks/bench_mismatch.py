@@ -17,9 +17,8 @@ import json
 import time
 
 from ykgen import design as D, simulate as S
+from ykgen.mismatch import worst_window_db
 from ykgen.verify import compiled
-
-import numpy as np
 
 FREQUENCY, DAMPING, GAIN, DELAY = (0.95, 1.05), (0.5, 2.0), (0.7, 1.4), (1,)
 
@@ -27,16 +26,6 @@ FREQUENCY, DAMPING, GAIN, DELAY = (0.95, 1.05), (0.5, 2.0), (0.7, 1.4), (1,)
 def grid(frequency=FREQUENCY, damping=DAMPING, gain=GAIN, delay=DELAY):
     return ([("frequency", v) for v in frequency] + [("damping", v) for v in damping]
             + [("gain", v) for v in gain] + [("delay", int(v)) for v in delay])
-
-
-def worst_window_db(e, e_central, fs):
-    """The largest RMS ratio (dB) of 1 s windows, every 0.1 s after the first second."""
-    n, step = int(fs), max(1, int(fs // 10))
-    out = -np.inf
-    for k in range(n, len(e) - n + 1, step):
-        a, b = np.sqrt(np.mean(e[k:k + n] ** 2)), np.sqrt(np.mean(e_central[k:k + n] ** 2))
-        out = max(out, 20 * np.log10(a / b))
-    return float(out)
 
 
 def apply(sc, kind, value):
