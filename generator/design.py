@@ -239,14 +239,17 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     if window > 100000:
         raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")
     f = np.geomspace(max(1e-3 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs * 10), 0.499 * pl.fs, 1500)
-    T11 = youla.t_blocks(pl.secondary, cen, f)[0]
+    # the T blocks do not depend on theta: one evaluation serves every tone set's S_Q
+    T11, T12, T21, _ = youla.t_blocks(pl.secondary, cen, f)
+    loop = T12 * T21 * Fz.freqresp(f)
+    beta = basis.freqresp(np.exp(2j * np.pi * f / pl.fs))
     sets = [list(tones)]
     if len(tones) > 1:
         sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
     ratio, th_max = 1.0, 0.0
     for ts in sets:
         th = youla.theta_star(pl.secondary, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
-        S = youla.sensitivity(pl.secondary, cen, basis, Fz, th, f)
+        S = T11 + loop * (beta @ th)
         ratio = max(ratio, float(np.max(np.abs(S / T11)) ** 2))
         th_max = max(th_max, float(np.max(np.abs(th))))
     kappa = ratio * 10 ** (s["margin_db"] / 10)

@@ -39,10 +39,9 @@ def frequency_response(A, B, C, z):
     B, C = np.asarray(B, float), np.asarray(C, float)
     z = np.atleast_1d(np.asarray(z, complex))
     n = A.shape[0]
-    eye = np.eye(n)
 
     def direct(zs):
-        return np.array([C @ np.linalg.solve(zi * eye - A, B) for zi in zs]).reshape(len(zs), C.shape[0], B.shape[1])
+        return dense_response(A, B.reshape(n, -1), C.reshape(-1, n), zs)
 
     if n == 0:
         return np.zeros((len(z), C.shape[0], B.shape[1]), complex)
@@ -54,6 +53,25 @@ def frequency_response(A, B, C, z):
     Cv = C @ V
     out = np.einsum("pn,fn,nm->fpm", Cv, 1.0 / (z[:, None] - lam[None, :]), W)
     return checked_response(out, direct, z)
+
+
+#: dense solves per batch: the stack of (z I - A) is batch x n^2 complex numbers
+DENSE_BATCH_ELEMENTS = 2_000_000
+
+
+def dense_response(A, B, C, z):
+    """C (zI - A)^-1 B by one dense solve per point, batched so that LAPACK sees a stack of
+    systems (a Python loop of small solves costs more in overhead than in arithmetic)."""
+    n = A.shape[0]
+    z = np.atleast_1d(np.asarray(z, complex))
+    out = np.empty((len(z), C.shape[0], B.shape[1]), complex)
+    step = max(1, DENSE_BATCH_ELEMENTS // max(1, n * n))
+    eye = np.eye(n)
+    for i in range(0, len(z), step):
+        zs = z[i:i + step]
+        M = zs[:, None, None] * eye[None] - A[None]
+        out[i:i + step] = C[None] @ np.linalg.solve(M, np.broadcast_to(B, (len(zs),) + B.shape))
+    return out
 
 
 def checked_response(out, direct, z):

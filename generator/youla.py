@@ -12,7 +12,7 @@ import numpy as np
 import scipy.signal
 
 from .errors import YkgenError
-from .plant import StateSpace, checked_response
+from .plant import StateSpace, checked_response, dense_response
 
 BASES = ("delay", "spaced_delay", "laguerre", "kautz")
 
@@ -150,10 +150,9 @@ def _interconnection_response(G, central, A, B, C, z):
     Pinv[n:, :n] = E
     At, Bt, Ct = P @ A @ Pinv, P @ B, C @ Pinv
     A11, A12, A22 = At[:n, :n], At[:n, n:], At[n:, n:]
-    eye = np.eye(n + N)
 
     def direct(zs):
-        return np.array([C @ np.linalg.solve(zi * eye - A, B) for zi in zs])
+        return dense_response(A, B, C, zs)
 
     try:
         l1, V1 = np.linalg.eig(A11)

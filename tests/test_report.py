@@ -47,6 +47,7 @@ def strut_report(tmp_path_factory):
     return d, out, R.build(d, out, segment_s=SEG, progress=False)
 
 
+@pytest.mark.xdist_group("strut_report")
 def test_strut_report_files_and_sections(strut_report):
     d, out, doc = strut_report
     html = _check_report(out, doc)
@@ -57,6 +58,7 @@ def test_strut_report_files_and_sections(strut_report):
     assert json.loads((out / "report.json").read_text())["design"] == "strut"
 
 
+@pytest.mark.xdist_group("strut_report")
 def test_table1_equals_the_simulation_metrics(strut_report):
     """The same run outside the report gives the same figures, and the page prints them."""
     d, out, doc = strut_report
@@ -71,6 +73,7 @@ def test_table1_equals_the_simulation_metrics(strut_report):
     assert "<td>0.0077 / 0.1000 / -22.27</td>" in html   # the paper's own figures beside ours
 
 
+@pytest.mark.xdist_group("strut_report")
 def test_hinf_baseline_is_a_stabilizing_design(strut_report):
     d, out, doc = strut_report
     h = doc["hinf"]
@@ -155,6 +158,7 @@ def test_report_cli_bad_output(tmp_path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "mine"]   # no temporary left behind
 
 
+@pytest.mark.xdist_group("strut_report")
 def test_an_earlier_report_is_replaced_whole(tmp_path, strut_report):
     """A copy of another design's report, unchanged, is ykgen's own: a new report replaces it
     whole (the parents of a new output directory are created as for generate, test_emit.py)."""
@@ -172,6 +176,7 @@ def test_an_earlier_report_is_replaced_whole(tmp_path, strut_report):
     assert doc["scenarios"]["case1"]["precision"] == d.precision
 
 
+@pytest.mark.xdist_group("strut_report")
 def test_tolerance_table_central_loop_against_python_control(strut_report):
     """The report's central-loop radius on a perturbed plant against the closed loop of the
     plant and the LQG controller assembled by python-control (independent of the J-block
@@ -210,6 +215,7 @@ def strut_case2():
     return d, S.run(d, R._shorten(S.scenario(d, "case2"), SEG))
 
 
+@pytest.mark.xdist_group("strut_case2")
 def test_psd_figure_a_row_per_segment_log_band_and_tone_zoom(strut_case2, tmp_path):
     d, r = strut_case2
     sc, fs = r.scenario, r.fs
@@ -235,6 +241,7 @@ def test_psd_figure_a_row_per_segment_log_band_and_tone_zoom(strut_case2, tmp_pa
     assert fig.axes[-2].get_xlabel() and fig.axes[-1].get_xlabel()
 
 
+@pytest.mark.xdist_group("strut_case2")
 def test_theta_figure_legend_and_segment_changes(strut_case2):
     import dataclasses
     d, r = strut_case2
@@ -253,6 +260,7 @@ def test_theta_figure_legend_and_segment_changes(strut_case2):
     assert texts == [rf"$\theta_{{{j}}}$" for j in largest] + [f"the other {n - R.THETA_LABELLED}"]
 
 
+@pytest.mark.xdist_group("strut_case2")
 def test_time_figure_segment_changes_and_unit(strut_case2):
     d, r = strut_case2
     ax = R._fig_time(r, None, "case2: residual", R._units(d)["y"]).axes[0]

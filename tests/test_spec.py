@@ -18,14 +18,19 @@ ROBUST_SEQUENCES = [[[58.0, 84.0], [66.0, 93.0]], [[52.0, 66.0, 93.0]]]
 
 
 @functools.lru_cache(maxsize=1)
+def _design():
+    return D.load_design("gipsa")
+
+
+@functools.lru_cache(maxsize=1)
 def _engine():
     """The GIPSA regulator compiled on the host: the reference's bits (tests/test_emit.py
     proves them on GIPSA's scenarios), at a fraction of the reference's time."""
-    return V.compiled(D.load_design("gipsa"), "float32")
+    return V.compiled(_design(), "float32")
 
 
 def _run(segments, segment_s, fs, ds):
-    return spec.run(D.load_design("gipsa"), segments, segment_s, "float32", fs, ds, make_regulator=_engine())
+    return spec.run(_design(), segments, segment_s, "float32", fs, ds, make_regulator=_engine())
 
 
 def _map(jobs):

@@ -43,12 +43,18 @@ class Model:
 
 
 def markov_rows(A, C, n):
-    """C A^k for k = 0 .. n-1, as rows."""
+    """C A^k for k = 0 .. n-1, as rows: by doubling (rows m .. 2m-1 are rows 0 .. m-1 times
+    A^m), log2(n) matrix products instead of n vector products."""
     out = np.empty((n, A.shape[0]))
-    row = np.array(C, float)
-    for k in range(n):
-        out[k] = row
-        row = row @ A
+    if n == 0:
+        return out
+    out[0] = C
+    m, P = 1, np.asarray(A, float)
+    while m < n:
+        k = min(m, n - m)
+        out[m:m + k] = out[:k] @ P
+        m += k
+        P = P @ P
     return out
 
 
