@@ -54,9 +54,14 @@ def cmd_design(args):
     from .design import load_design
     from .report_text import design_summary
     from .design import coefficients
+    from . import uncertainty
     d = load_design(args.design, _overrides(args))
     coefficients(d)   # the realizations `generate` needs: a design it would refuse is refused here
     print(design_summary(d))
+    res = uncertainty.check(d)
+    if res is not None:
+        print(uncertainty.summary(d, res))
+        return 0 if res["met"] else 1
     return 0
 
 
@@ -157,7 +162,13 @@ def cmd_generate(args):
     from . import emit
     from .outputs import check_dir
     check_dir(Path(args.output), "generate", "the generated code")  # before any work
+    from . import uncertainty
     d = load_design(args.design, _design_overrides(args))
+    res = uncertainty.check(d)
+    if res is not None and not res["met"]:
+        # like a budget that is not met: the run fails, and nothing is written
+        print("not generated: the design does not hold its stated uncertainty: " + uncertainty.failure(res))
+        return 1
     files = emit.generate(d, args.output)
     print(f"wrote {len(files)} files to {args.output}: {', '.join(files)}")
     return 0

@@ -168,6 +168,27 @@ def _numlist(min_len=0, positive=False, distinct=False, max_len=64):
     return check
 
 
+def _scale_range(lo, hi):
+    """[low, high]: a range of factors on a model property that holds 1 (the model itself)."""
+    def check(v, key):
+        if not isinstance(v, list) or len(v) != 2:
+            raise YkgenError(f"must be a range [low, high] of two numbers, got {_short(v)}", key=key)
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise YkgenError(f"must hold finite numbers only, got {_short(x)}", key=key)
+            if x <= 0:
+                raise YkgenError(f"must hold positive factors only, got {x!r}", key=key)
+        a, b = float(v[0]), float(v[1])
+        if a > b:
+            raise YkgenError(f"is inverted: [{a:g}, {b:g}]; give [low, high]", key=key)
+        if not a <= 1.0 <= b:
+            raise YkgenError(f"must hold 1 (the model itself), got [{a:g}, {b:g}]", key=key)
+        if a < lo or b > hi:
+            raise YkgenError(f"must lie within [{lo:g}, {hi:g}], got [{a:g}, {b:g}]", key=key)
+        return [a, b]
+    return check
+
+
 def _model_source(v, key):
     if not isinstance(v, dict):
         raise YkgenError("must be a table", key=key)
@@ -234,6 +255,12 @@ SCHEMA = {
         "measurement_limit": (_num(TINY, MAX_SIGNAL, auto=True), AUTO),
         "theta_limit": (_num(TINY, HUGE, auto=True), AUTO),
         "resume_holdoff_s": (_num(0, 10), 0.05),
+    },
+    "uncertainty": {
+        "frequency_scale": (_scale_range(0.5, 2.0), None),
+        "damping_scale": (_scale_range(0.05, 20.0), None),
+        "gain_scale": (_scale_range(0.1, 10.0), None),
+        "extra_delay": (_num(0, 16, integer=True), 0),
     },
     "supervisor": {
         "enabled": (_bool, True),

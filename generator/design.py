@@ -207,12 +207,25 @@ def build(cfg, base=".", file=None, plant=None):
         # n_q rows, one every `period` updates: on average regularization x sigma^2 x R per update
         rows = np.sqrt(a["regularization"] * sigma ** 2 * basis.n_q * period) * W
         targets = rows @ theta_r
+    from .uncertainty import validate as validate_uncertainty   # it simulates with designs: imported late
+    validate_uncertainty(cfg, pl, basis, file)
     sv = supervisor_bounds(cfg["supervisor"], pl, cen, basis, Fz, tones, sigma, ylim, file)
     return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
                   int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf, float(corner),
                   sv)
+
+
+def tone_set_thetas(G, cen, basis, Fz, tones):
+    """theta* of the design tones together and of single tones at SUPERVISOR_SINGLE_TONES
+    frequencies across their range: the converged values the supervisor's bound and the
+    uncertainty check take."""
+    sets = [list(tones)]
+    if len(tones) > 1:
+        sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
+    return [youla.theta_star(G, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
+            for ts in sets]
 
 
 #: The tone sets the supervisor's bound is taken over: the design tones together, and single
@@ -243,12 +256,8 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     T11, T12, T21, _ = youla.t_blocks(pl.secondary, cen, f)
     loop = T12 * T21 * Fz.freqresp(f)
     beta = basis.freqresp(np.exp(2j * np.pi * f / pl.fs))
-    sets = [list(tones)]
-    if len(tones) > 1:
-        sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
     ratio, th_max = 1.0, 0.0
-    for ts in sets:
-        th = youla.theta_star(pl.secondary, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
+    for th in tone_set_thetas(pl.secondary, cen, basis, Fz, tones):
         S = T11 + loop * (beta @ th)
         ratio = max(ratio, float(np.max(np.abs(S / T11)) ** 2))
         th_max = max(th_max, float(np.max(np.abs(th))))

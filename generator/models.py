@@ -32,7 +32,8 @@ def from_control(sys, what="model", delay=False):
         raise YkgenError(f"{what}: the model has an unspecified sampling period (dt=True); give a number")
     s = control.ss(sys)
     if isinstance(sys, control.TransferFunction):
-        with plant.polynomial_hint(s.nstates):
+        den = np.asarray(sys.den[0][0], float)
+        with plant.polynomial_hint(s.nstates, den / den[0] if den.size and den[0] else None):
             return from_ss(s.A, s.B, s.C, s.D, dt, what, delay=delay)
     return from_ss(s.A, s.B, s.C, s.D, dt, what, delay=delay)
 

@@ -124,19 +124,74 @@ def conditioned(ss):
     import scipy.linalg
     from .realization import modal_form
     try:
-        m = modal_form(ss.A, [ss.B])
-    except YkgenError:
-        _, T = scipy.linalg.matrix_balance(ss.A)
-        Tinv = np.linalg.inv(T)
-        return StateSpace(Tinv @ ss.A @ T, Tinv @ ss.B, ss.C @ T, ss.dt)
-    b, c = m.to_modal(ss.B), m.from_modal(ss.C)
-    blocks = m.blocks()
-    s = np.ones(m.n)
-    for sl in blocks:
-        nb, nc = np.linalg.norm(b[sl]), np.linalg.norm(c[sl])
-        if nb > 0 and nc > 0:
-            s[sl] = np.sqrt(nb / nc)
-    return StateSpace(m.A.copy(), b / s, c * s, ss.dt)
+        # the eigenvectors in the user's coordinates may be as ill-conditioned as those
+        # coordinates (a companion form's are a Vandermonde matrix); what counts here is
+        # that the modal form is the same system, which its response shows
+        m = modal_form(ss.A, [ss.B], limits=(1e15, np.inf))
+        b, c = m.to_modal(ss.B), m.from_modal(ss.C)
+        s = np.ones(m.n)
+        for sl in m.blocks():
+            nb, nc = np.linalg.norm(b[sl]), np.linalg.norm(c[sl])
+            if nb > 0 and nc > 0:
+                s[sl] = np.sqrt(nb / nc)
+        out = StateSpace(m.A.copy(), b / s, c * s, ss.dt)
+        if _same_response(ss, out):
+            return out
+    except (YkgenError, np.linalg.LinAlgError):
+        pass
+    _, T = scipy.linalg.matrix_balance(ss.A)
+    Tinv = np.linalg.inv(T)
+    return StateSpace(Tinv @ ss.A @ T, Tinv @ ss.B, ss.C @ T, ss.dt)
+
+
+#: conditioned(): the new coordinates' frequency response must lie within this of the
+#: user's, relative to the largest gain, or within CONDITIONED_FACTOR times what one rounding
+#: of the user's entries of A does to it (the user's model is not known better than that)
+CONDITIONED_RTOL = 1e-6
+CONDITIONED_FACTOR = 4.0
+CONDITIONED_POINTS = 400
+
+
+def _grid(ss):
+    """A frequency grid from fs/10^5 to Nyquist and every pole's frequency, where a resonance's
+    error shows most: the points z on the unit circle."""
+    fs = 1.0 / ss.dt
+    lam = np.linalg.eigvals(ss.A)
+    f = np.concatenate([np.geomspace(1e-5 * fs, 0.5 * fs, CONDITIONED_POINTS),
+                        np.abs(np.angle(lam[np.abs(lam) > 0])) * fs / (2 * np.pi)])
+    return np.exp(2j * np.pi * f / fs)
+
+
+def _response(ss, z):
+    return dense_response(ss.A, ss.B.reshape(-1, 1), ss.C.reshape(1, -1), z)[:, 0, 0]
+
+
+def rounding_sensitivity(ss, z=None, trials=3, seed=0):
+    """How far the model's frequency response moves, relative to its largest gain, when every
+    entry of A changes by one rounding (a relative 2^-52, random signs): the most any
+    realization of it can be trusted to agree with it. Dense solves in the model's own
+    coordinates, which are backward stable whatever the coordinates."""
+    z = _grid(ss) if z is None else z
+    g = _response(ss, z)
+    scale = max(float(np.max(np.abs(g))), 1e-300)
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(trials):
+        Ap = ss.A * (1.0 + np.finfo(float).eps * rng.uniform(-1.0, 1.0, ss.A.shape))
+        gp = _response(StateSpace(Ap, ss.B, ss.C, ss.dt), z)
+        worst = max(worst, float(np.max(np.abs(gp - g))) / scale)
+    return worst
+
+
+def _same_response(a, b):
+    """Whether realization b is the system a: their responses agree to CONDITIONED_RTOL or to
+    what rounding a's own entries does (rounding_sensitivity), whichever is looser."""
+    z = _grid(b)
+    ga, gb = _response(a, z), _response(b, z)
+    if not (np.all(np.isfinite(ga)) and np.all(np.isfinite(gb))):
+        return False
+    dev = float(np.max(np.abs(ga - gb))) / max(float(np.max(np.abs(ga))), 1e-300)
+    return dev <= CONDITIONED_RTOL or dev <= CONDITIONED_FACTOR * rounding_sensitivity(a, z)
 
 
 @dataclass
@@ -254,26 +309,44 @@ def from_tf(num, den, dt, what="model", file=None, delay=False):
         A, B, C, D = scipy.signal.tf2ss(num, den)
     if A.shape[0] == 0:
         raise YkgenError(f"{what}: the transfer function has no dynamics (a pure gain)", file)
-    with polynomial_hint(A.shape[0]):
+    with polynomial_hint(A.shape[0], den):
         return from_ss(A, B, C, D, dt, what, file, delay)
 
 
 class polynomial_hint:
     """A model given by polynomial coefficients whose poles come out unstable: say why that
     may not be the structure's fault. The roots of a high-order polynomial with lightly damped
-    poles near z = 1 move by many orders of magnitude more than its coefficients' rounding."""
+    poles near z = 1 move by many orders of magnitude more than its coefficients' rounding;
+    given the denominator, the message says by how much (its largest root with every
+    coefficient changed by one rounding, a few random times)."""
 
-    def __init__(self, order):
+    def __init__(self, order, den=None):
         self.order = order
+        self.den = None if den is None else np.asarray(den, float)
+
+    def spread(self):
+        """(lowest, highest) largest |root| over one-rounding changes of the coefficients."""
+        rng = np.random.default_rng(0)
+        r = [np.max(np.abs(np.roots(self.den * (1.0 + np.finfo(float).eps * rng.uniform(-1, 1, self.den.shape)))))
+             for _ in range(5)]
+        return min(r), max(r)
 
     def __enter__(self):
         return self
 
     def __exit__(self, kind, err, tb):
-        if isinstance(err, YkgenError) and "outside the unit circle" in str(err) and self.order > 8:
+        if not (isinstance(err, YkgenError) and "outside the unit circle" in str(err)):
+            return False
+        moved = ""
+        if self.den is not None and self.den.size > 2:
+            lo, hi = self.spread()
+            if hi - lo > 1e-9:
+                moved = (f"; changing each coefficient by one rounding (a relative 1e-16) puts its largest "
+                         f"|root| anywhere from {lo:.6g} to {hi:.6g}")
+        if self.order > 8 or moved:
             raise YkgenError(
                 f"{err.problem}. This model came as a transfer function of order {self.order}: its "
-                "polynomial's roots are far more sensitive than its coefficients' last digit, so "
+                f"polynomial's roots are far more sensitive than its coefficients' last digit{moved}, so "
                 "the coefficients may describe an unstable system although the structure is "
                 "stable; give it as a state space (A, B, C) instead", err.file, err.key) from None
         return False

@@ -105,7 +105,7 @@ def _diagonal_blocks(A):
     return sizes
 
 
-def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY):
+def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY, limits=None):
     """The modal form of a block-diagonal A (blocks of ``sizes``), one block at a time and then
     put in modal_form's order (pairs, reals, the dense block). Poles shared between blocks
     (the observer's plant modes and its reference model, both at the structure's resonance)
@@ -117,11 +117,11 @@ def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY):
     for a, b in zip(edges[:-1], edges[1:]):
         off[a:b, a:b] = 0.0
     if edges[-1] != n or np.any(off):
-        return modal_form(A, inputs, what=what, remedy=remedy)
-    parts = [modal_form(A[a:b, a:b], [np.asarray(v, float)[a:b] for v in inputs], what=what, remedy=remedy)
-             for a, b in zip(edges[:-1], edges[1:])]
+        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits)
+    parts = [modal_form(A[a:b, a:b], [np.asarray(v, float)[a:b] for v in inputs], what=what, remedy=remedy,
+                        limits=limits) for a, b in zip(edges[:-1], edges[1:])]
     if sum(p.n_dense > 0 for p in parts) > 1:
-        return modal_form(A, inputs, what=what, remedy=remedy)
+        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits)
     # the order: every part's pairs, then every part's reals, then the dense block
     order = []
     for kind in ("pairs", "reals", "dense"):
@@ -136,16 +136,23 @@ def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY):
                  sum(p.n_dense for p in parts))
 
 
-def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY):
+#: modal_form's refusals: the eigenvector basis's condition number after equilibration, and
+#: the reconstruction error of A, relative
+MODAL_LIMITS = (1e10, 1e-7)
+
+
+def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY, limits=None):
     """Real modal form of A. ``inputs`` are the vectors entering the state (B, L, ...): each
     mode's coordinates are scaled so that the largest of its input entries is 1, which keeps
     float32 rounding even across modes of very different gains. ``what`` and ``remedy`` name
-    the part and the way out in the error a failure raises."""
+    the part and the way out in the error a failure raises; ``limits`` replaces MODAL_LIMITS
+    for a caller that checks the result its own way."""
+    max_cond, max_err = MODAL_LIMITS if limits is None else limits
     A = np.asarray(A, float)
     n = A.shape[0]
     sizes = _diagonal_blocks(A)
     if len(sizes) > 1:
-        return modal_form_blocks(A, inputs, sizes, what=what, remedy=remedy)
+        return modal_form_blocks(A, inputs, sizes, what=what, remedy=remedy, limits=limits)
     # 1. Split off the cluster of eigenvalues at the origin with an ordered real Schur form and
     #    a Sylvester equation (block diagonalization).
     scale_a = max(1.0, np.max(np.abs(np.linalg.eigvals(A))))
@@ -187,7 +194,7 @@ def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY):
     cols += [v for _, v in reals]
     Vr = np.column_stack(cols) if cols else np.zeros((m, 0))
     cond = _equilibrated_cond(Vr) if m else 1.0
-    if not np.isfinite(cond) or cond > 1e10:
+    if not np.isfinite(cond) or cond > max_cond:
         raise YkgenError(
             f"modal realization of {what}: its poles are repeated or nearly repeated (the "
             f"eigenvector matrix has condition number {cond:.3g} after diagonal scaling), so "
@@ -225,7 +232,7 @@ def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY):
     if n_dense:
         Am[k:, k:] = (Tinv @ A @ T)[k:, k:]
     err = np.max(np.abs(T @ Am @ Tinv - A)) / max(1.0, np.max(np.abs(A)))
-    if err > 1e-7:
+    if not err <= max_err:
         raise YkgenError(f"modal realization of {what}: its reconstruction error {err:.3g} is too large; "
                          f"{remedy}")
     return Modal(Am, T, Tinv, len(pairs), len(reals), n_dense)

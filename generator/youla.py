@@ -12,7 +12,7 @@ import numpy as np
 import scipy.signal
 
 from .errors import YkgenError
-from .plant import StateSpace, checked_response, dense_response
+from .plant import StateSpace, checked_response, dense_response, frequency_response
 
 BASES = ("delay", "spaced_delay", "laguerre", "kautz")
 
@@ -276,13 +276,14 @@ def q_state_space(basis, Fz, theta):
     return ch.A, ch.B, C, float(D)
 
 
-def frozen_loop_radius(G_true, central, basis, Fz, theta):
-    """Largest |pole| of the Youla loop with theta frozen, on the true plant G_true: the
-    interconnection of G_true with the J block (T22 = 0 only on the design model) closed
-    through Q by y_Q = Q eps, i.e. eps = (1 - T22 Q)^-1 (...). Below 1: stable."""
+def frozen_loop(G_true, central, basis, Fz, theta):
+    """The Youla loop with theta frozen, on the true plant G_true, from a disturbance w_d at
+    the measurement to the measurement e: (A, B, C, D). The interconnection of G_true with
+    the J block (T22 = 0 only on the design model) is closed through Q by y_Q = Q eps, with
+    eps = C1 x1 + w_d and e = C0 x1 + w_d."""
     A1, B, C, D = interconnection(G_true, central)
-    B1, C1 = B[:, 1], C[1]
-    assert D[1, 1] == 0.0
+    B0, B1, C0, C1 = B[:, 0], B[:, 1], C[0], C[1]
+    assert D[1, 1] == 0.0 and D[0, 1] == 0.0
     A2, B2, C2, D2 = q_state_space(basis, Fz, theta)
     n1 = A1.shape[0]
     A = np.zeros((n1 + A2.shape[0],) * 2)
@@ -290,4 +291,25 @@ def frozen_loop_radius(G_true, central, basis, Fz, theta):
     A[:n1, n1:] = np.outer(B1, C2)
     A[n1:, :n1] = np.outer(B2, C1)
     A[n1:, n1:] = A2
+    Bw = np.concatenate([B0 + D2 * B1 * D[1, 0], B2 * D[1, 0]])
+    Cw = np.concatenate([C0, np.zeros(A2.shape[0])])
+    return A, Bw, Cw, float(D[0, 0])
+
+
+def frozen_loop_radius(G_true, central, basis, Fz, theta):
+    """Largest |pole| of the loop with theta frozen on the true plant (frozen_loop). Below 1:
+    stable."""
+    A = frozen_loop(G_true, central, basis, Fz, theta)[0]
     return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def modulus_margin(G_true, central, basis, Fz, theta, f_hz):
+    """1 / max |S| over the frequencies f_hz, S the frozen loop's sensitivity from a
+    disturbance at the measurement to the measurement: the smallest distance of the loop's
+    Nyquist curve to the critical point. None where the loop is unstable."""
+    A, B, C, D = frozen_loop(G_true, central, basis, Fz, theta)
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        return None
+    z = np.exp(2j * np.pi * np.asarray(f_hz, float) * G_true.dt)
+    S = frequency_response(A, B.reshape(-1, 1), C.reshape(1, -1), z)[:, 0, 0] + D
+    return float(1.0 / np.max(np.abs(S)))

@@ -154,3 +154,23 @@ def test_a_damping_perturbation_is_the_physical_one_on_the_strut():
         # and the model did move: the physical change is several dB at the suspension mode
         nominal = np.abs(20 * np.log10(np.abs(G.freqresp(f)) / np.abs(phys.freqresp(f))))
         assert nominal[away].max() > 3.0
+
+
+def test_conditioned_keeps_a_modal_form_as_close_as_the_models_own_rounding():
+    """The family's badly scaled state space of seed 13: its eigenvectors have a condition
+    number near 1e11, so its modal form agrees with it only to about 1e-3, yet no closer than
+    one rounding of its own A moves it. The modal form is kept (block diagonal), not the
+    balanced fallback, and its response is the model's to that accuracy."""
+    from ykgen.plant import conditioned, random_family, rounding_sensitivity, frequency_response
+    _, ss, _, fs = random_family(13)
+    c = conditioned(ss)
+    off = c.A.copy()
+    for k in range(0, c.n - 1, 2):
+        off[k:k + 2, k:k + 2] = 0.0
+    off[np.diag_indices(c.n)] = 0.0
+    assert not off.any()
+    z = np.exp(2j * np.pi * np.geomspace(1.0, 0.5 * fs, 300) / fs)
+    g = frequency_response(ss.A, ss.B.reshape(-1, 1), ss.C.reshape(1, -1), z)[:, 0, 0]
+    gc = frequency_response(c.A, c.B.reshape(-1, 1), c.C.reshape(1, -1), z)[:, 0, 0]
+    dev = np.max(np.abs(g - gc)) / np.max(np.abs(g))
+    assert 1e-6 < dev <= 4 * rounding_sensitivity(ss)

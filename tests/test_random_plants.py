@@ -82,3 +82,25 @@ def test_default_central_loops_hold_five_percent_mode_shifts():
         assert max(radii) < 1.0, (seed, radii)
         n += 1
     assert n == 5
+
+
+def test_a_transfer_function_refusal_names_the_polynomial_as_the_cause():
+    """The family's transfer functions of high order: python-control's coefficients put poles
+    outside the unit circle although the plant is stable. The refusal must say that the
+    polynomial is the cause (with the spread one rounding gives its largest root), and the
+    same plant given as a state space designs."""
+    tf, ss, tones, _ = random_family(0)
+    assert np.max(np.abs(np.roots(tf.den[0][0]))) > 1.0 > np.max(np.abs(np.linalg.eigvals(ss.A)))
+    with pytest.raises(YkgenError, match=r"transfer function of order 35.*one rounding.*anywhere from"):
+        D.from_model(tf, overrides={"youla.tones_hz": tones})
+    D.from_model(ss, overrides={"youla.tones_hz": tones})
+
+
+def test_models_in_poor_coordinates_design_across_the_family():
+    """The badly scaled state spaces whose modal form the conditioning used to discard (its
+    eigenvectors worse than 1e10), which then left the LQR Riccati equation unsolvable:
+    every one of them designs now."""
+    for seed in (10, 13, 29, 33, 39):
+        _, ss, tones, _ = random_family(seed)
+        d = D.from_model(ss, overrides={"youla.tones_hz": tones})
+        assert np.max(np.abs(np.linalg.eigvals(d.central.Atil + np.outer(d.central.Btil, d.central.F)))) < 1.0
