@@ -12,12 +12,11 @@ second against the same window of the central loop alone (theta = 0, no adaptati
 The runs use the generated C compiled on this host (the reference's bits, docs/verify.md).
 """
 import argparse
-import copy
 import json
 import time
 
 from ykgen import design as D, simulate as S
-from ykgen.mismatch import worst_window_db
+from ykgen.mismatch import mismatched, worst_window_db
 from ykgen.verify import compiled
 
 FREQUENCY, DAMPING, GAIN, DELAY = (0.95, 1.05), (0.5, 2.0), (0.7, 1.4), (1,)
@@ -28,26 +27,12 @@ def grid(frequency=FREQUENCY, damping=DAMPING, gain=GAIN, delay=DELAY):
             + [("gain", v) for v in gain] + [("delay", int(v)) for v in delay])
 
 
-def apply(sc, kind, value):
-    sc = copy.copy(sc)
-    sc.mismatch = dict(sc.mismatch)
-    if kind == "frequency":
-        sc.plant_frequency_scale = value
-    elif kind == "damping":
-        sc.plant_damping_scale = value
-    elif kind == "gain":
-        sc.mismatch["gain_scale"] = value
-    elif kind == "delay":
-        sc.mismatch["extra_delay"] = value
-    return sc
-
-
 def measure(design, precision=None, mismatches=None, central=True):
     make = compiled(design, precision)
     rows = []
     for kind, value in [("nominal", 1.0)] + (grid() if mismatches is None else mismatches):
         for name in ("case1", "case2"):
-            sc = apply(S.scenario(design, name), kind, value)
+            sc = mismatched(S.scenario(design, name), kind, value)
             reg = make()
             r = S.run(design, sc, precision, regulator=reg)
             worst = None

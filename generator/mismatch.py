@@ -39,6 +39,23 @@ def mismatches(design):
     return out
 
 
+def mismatched(sc, kind, value):
+    """A copy of the scenario ``sc`` on the true plant with one mismatch: kind 'frequency' or
+    'damping' (the lightly damped modes' scale), 'gain' (the secondary path's), 'delay' (whole
+    samples at the actuator)."""
+    sc = copy.copy(sc)
+    sc.mismatch = dict(sc.mismatch or {})
+    if kind == "frequency":
+        sc.plant_frequency_scale = value
+    elif kind == "damping":
+        sc.plant_damping_scale = value
+    elif kind == "gain":
+        sc.mismatch["gain_scale"] = value
+    elif kind == "delay":
+        sc.mismatch["extra_delay"] = value
+    return sc
+
+
 def reached_thetas(design, make_regulator=None):
     """theta every EVERY_S after the first second of case one and case two on the design model."""
     out = []

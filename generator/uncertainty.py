@@ -14,11 +14,10 @@ smallest distance of the loop's Nyquist curve to the critical point, 1 / max |S|
 worst of them. ``ykgen robustness`` maps the same mismatches with the theta values the
 adaptation really reaches on the design's scenarios, and the closed loop with the supervisor.
 """
-import copy
-
 import numpy as np
 
 from . import simulate as S, youla
+from .mismatch import mismatched
 from .errors import YkgenError
 from .plant import LIGHT_DAMPING
 
@@ -60,20 +59,6 @@ def validate(cfg, plant, basis, file=None):
                              file, "uncertainty.extra_delay")
 
 
-def _scenario(design, kind, value):
-    sc = copy.copy(S.scenario(design, "case1"))
-    sc.mismatch = dict(sc.mismatch or {})
-    if kind == "frequency":
-        sc.plant_frequency_scale = value
-    elif kind == "damping":
-        sc.plant_damping_scale = value
-    elif kind == "gain":
-        sc.mismatch["gain_scale"] = value
-    else:
-        sc.mismatch["extra_delay"] = value
-    return sc
-
-
 def check(design):
     """{'rows': [{kind, value, central_radius, frozen_radius, margin}], 'met', 'nominal_margin'};
     None when the design file states no uncertainty."""
@@ -95,7 +80,7 @@ def check(design):
     _, _, nominal = judge(design.G)
     rows = []
     for kind, value in bounds:
-        c, fr, m = judge(S.true_secondary(design, _scenario(design, kind, value)))
+        c, fr, m = judge(S.true_secondary(design, mismatched(S.scenario(design, "case1"), kind, value)))
         rows.append({"kind": kind, "value": value, "central_radius": c, "frozen_radius": fr, "margin": m})
     return {"rows": rows, "met": all(r["margin"] is not None for r in rows), "nominal_margin": nominal,
             "theta_sets": len(thetas) - 1}
