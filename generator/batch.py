@@ -391,7 +391,7 @@ class BatchRegulator:
             # no supervisor here: its fields stay as a Regulator without one keeps them
             "sv_sums": np.zeros(3, t), "theta_snap": np.zeros(3 * self.n_q, t),
             "status": np.array([self.status[i], self.n_invalid[i], self.n_saturated[i], self.n_resets[i],
-                                self.hold[i], self.phase[i]] + [0] * 11, np.uint32),
+                                self.hold[i], self.phase[i]] + [0] * 12, np.uint32),
         }
 
     # ---- the step --------------------------------------------------------------------------

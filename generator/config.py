@@ -238,7 +238,7 @@ SCHEMA = {
         "forgetting": (_num(0.5, 1), 0.99),
         "forgetting_min": (_num(0.5, 1), None),
         "forgetting_window_s": (_num(0, 1e4, lo_open=True), 0.005),
-        "p0": (_num(TINY, HUGE), 1000.0),
+        "p0": (_num(TINY, HUGE, auto=True), AUTO),
         "d_max": (_num(TINY, HUGE, auto=True), AUTO),
         "theta0": (_choice("zero", "star"), "zero"),
         "regularization": (_num(0, 1e6), 3.0),

@@ -165,7 +165,12 @@ def build(cfg, base=".", file=None, plant=None):
         th = youla.theta_star(pl.secondary, cen, basis, Fz, tones)
     except YkgenError as e:
         raise e.located(file, "youla")
-    d_max = a["p0"] if a["d_max"] == cfgmod.AUTO else a["d_max"]
+    p0 = a["p0"]
+    if p0 == cfgmod.AUTO:
+        # P(0) is theta's prior covariance: in the units of theta^2, which differ by orders of
+        # magnitude between plants (theta* ~ 1 / |T12 T21 F beta| at the tones)
+        p0 = float(np.clip(P0_PER_THETA2 * np.max(np.abs(th)) ** 2, P0_AUTO_RANGE[0], P0_AUTO_RANGE[1]))
+    d_max = p0 if a["d_max"] == cfgmod.AUTO else a["d_max"]
     theta0 = th.copy() if a["theta0"] == "star" else np.zeros(basis.n_q)
     tlim = cfg["safety"]["theta_limit"]
     if tlim == cfgmod.AUTO:
@@ -210,7 +215,7 @@ def build(cfg, base=".", file=None, plant=None):
     from .uncertainty import validate as validate_uncertainty   # it simulates with designs: imported late
     validate_uncertainty(cfg, pl, basis, file)
     sv = supervisor_bounds(cfg["supervisor"], pl, cen, basis, Fz, tones, sigma, ylim, file)
-    return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], a["p0"],
+    return Design(cfg["name"], cfg["precision"], pl, cen, Fz, basis, a["forgetting"], float(p0),
                   float(d_max), cfg["actuator"]["saturation"], cfg["realization"]["kind"],
                   list(tones), th, theta0, cfg, str(file), float(ylim), float(tlim),
                   int(round(cfg["safety"]["resume_holdoff_s"] * pl.fs)), rows, targets, period, vf, float(corner),
@@ -226,6 +231,14 @@ def tone_set_thetas(G, cen, basis, Fz, tones):
         sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
     return [youla.theta_star(G, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
             for ts in sets]
+
+
+#: adaptation.p0 = "auto": this times the largest |theta*|^2 (the strut example's P(0) = 200
+#: at its largest |theta*| of 0.79), within P0_AUTO_RANGE. A prior far wider than theta's own
+#: scale makes the first updates fit single samples, and the start-up transient of Q's output
+#: then reaches the measurement limit.
+P0_PER_THETA2 = 320.0
+P0_AUTO_RANGE = (1e-6, 1e10)
 
 
 #: The tone sets the supervisor's bound is taken over: the design tones together, and single

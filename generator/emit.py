@@ -258,7 +258,7 @@ def memory(ctx, arrays, consts):
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
     # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's eleven
-    ints = 20 * 4
+    ints = 21 * 4
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}

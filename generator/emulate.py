@@ -9,9 +9,9 @@ import struct
 
 import numpy as np
 
-#: the bytes of NAME_t's integer fields after its reals: head_r, head_v, status, adapt, then 16
+#: the bytes of NAME_t's integer fields after its reals: head_r, head_v, status, adapt, then 17
 #: counters (docs/firmware.md)
-INT_BYTES = 20 * 4
+INT_BYTES = 21 * 4
 from elftools.elf.elffile import ELFFile
 
 from .errors import YkgenError
@@ -270,5 +270,5 @@ class TargetRegulator:
     def raw_state(self, nbytes):
         raw = self.emu.read("ykh_state", nbytes + INT_BYTES)
         vec = np.frombuffer(raw[:nbytes], self.t)
-        ints = struct.unpack_from("<iiIi" + "I" * 16, raw, nbytes)
+        ints = struct.unpack_from("<iiIi" + "I" * 17, raw, nbytes)
         return vec, ints[:2], ints[2:3] + ints[4:]

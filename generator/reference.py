@@ -253,6 +253,7 @@ class Regulator:
         self.sv_over = 0
         self.sv_skip = 0
         self.sv_pending = SV_NONE
+        self.sv_rail = 0
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
         self.n_supervisor = 0
@@ -325,12 +326,19 @@ class Regulator:
         # running away
         bad = bad or self.sv_flag != 0
         self.sv_flag = 0
+        self.sv_rail = 0
         self.sv_prev = self.sv_sy
         self.sv_sy = self.sv_s0 = t(0.0)
         self.sv_n = 0
         # the verdict is acted on at the next window's first valid sample: the work of a
         # window's end is split over two samples, which halves its worst sample's cost
         self.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+
+    def _rail_window(self):
+        t = self.t
+        self.sv_rail = self.sv_n = self.sv_flag = self.sv_skip = self.sv_over = self.sv_grow = 0
+        self.sv_sy = self.sv_s0 = t(0.0)
+        self.sv_pending = SV_BAD
 
     def _act(self):
         """The supervisor's step on the last window's verdict, at the next window's first sample."""
@@ -377,6 +385,13 @@ class Regulator:
             self.status |= STATUS_INVALID_INPUT
             if self.sv:
                 self.sv_skip = 2
+                # a finite measurement beyond the limit may be the loop at the rail, which a
+                # neutral window would never see: as many of them as a window holds, before a
+                # window of valid samples completes, make a bad window and start the next one
+                if np.isfinite(y):
+                    self.sv_rail += 1
+                    if self.sv_rail >= self.sv_window:
+                        self._rail_window()
             self.n_invalid = (self.n_invalid + 1) & 0xFFFFFFFF
             self.hold = self.holdoff
             self.xh = self.obs.advance(self.xh, [(self.obs_B, self.u), (self.obs_L, self.t(0.0))])
@@ -468,5 +483,5 @@ class Regulator:
             "theta_snap": self.theta_snap.ravel().copy(),
             "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                                 self.phase, self.sv_level, self.sv_n, self.sv_grow,
-                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over, self.sv_skip, self.sv_pending], np.uint32),
+                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over, self.sv_skip, self.sv_pending, self.sv_rail], np.uint32),
         }

@@ -61,7 +61,7 @@ typedef struct {{
     int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
     uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
-    uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over; uint32_t sv_skip; uint32_t sv_pending;
+    uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over; uint32_t sv_skip; uint32_t sv_pending; uint32_t sv_rail;
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -130,7 +130,7 @@ class CRegulator:
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending))
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending, s.sv_rail))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -197,7 +197,7 @@ def _hexbits(x):
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
 STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n",
-                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over", "sv_skip", "sv_pending")
+                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over", "sv_skip", "sv_pending", "sv_rail")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
           "sv_sums", "theta_snap")
 
@@ -341,13 +341,23 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
 
 def random_sequence(rng, n, coeffs):
     """One random input sequence of ``verify``: (measurements, actions). Amplitudes from 1e-3 to
-    1, with NaN, infinities and spikes beyond the measurement limit now and then; action 1
+    1, with NaN, infinities and spikes beyond the measurement limit now and then, and for a
+    supervised design a stretch at the rail; action 1
     (at half time) freezes the adaptation, action 2 (at three quarters) turns it on again and
     resets it, so that every mode is exercised."""
     scale = 10.0 ** rng.uniform(-3, 0)
     ys = scale * rng.standard_normal(n)
     bad = rng.choice(n, size=max(1, n // 200), replace=False)
     ys[bad] = rng.choice([np.nan, np.inf, -np.inf, 100.0 * float(coeffs["y_max"])], size=len(bad))
+    sv = coeffs.get("supervisor")
+    if sv:
+        # a loop at the rail: finite measurements beyond the limit, one in five valid, for
+        # three and a half windows from an eighth of the way in (the supervisor's rail steps)
+        w = int(sv["window"])
+        a, m = n // 8, min(7 * w // 2, n // 4)
+        rail = np.where(np.arange(m) % 2 == 0, 2.0, -2.0) * float(coeffs["y_max"])
+        rail[np.arange(m) % 5 == 4] = 0.5 * scale
+        ys[a:a + m] = rail
     actions = np.zeros(n, np.uint8)
     actions[n // 2] = 1
     if 3 * n // 4 != n // 2:

@@ -167,6 +167,27 @@ def test_each_step_in_order_and_the_rearm():
     assert reg.sv_dwell == 2 * sv["dwell_windows"]
 
 
+def test_a_loop_at_the_rail_steps_and_nan_alone_does_not():
+    """Finite measurements beyond the limit, as a loop stuck at the ADC's rail gives them (one
+    valid sample in five): a window's worth of them is a bad window, so the supervisor steps
+    hold -> rollback -> fallback. Non-finite ones (a sensor dropout) stay neutral: no step."""
+    d = D.load_design("strut", ON)
+    c = coefficients(d)
+    W, ylim = c["supervisor"]["window"], float(c["y_max"])
+    rng = np.random.default_rng(4)
+
+    def run(bad_value):
+        reg = Regulator(c)
+        for k in range(5 * W):
+            reg.update(0.002 * rng.standard_normal() if k % 5 == 4 else bad_value)
+        return reg
+    rail = run(2.0 * ylim)
+    assert rail.sv_level == 3 and rail.n_supervisor == 3 and rail.status & 0x38 == 0x38
+    assert not np.any(rail.theta)
+    dropout = run(float("nan"))
+    assert dropout.sv_level == 0 and dropout.n_supervisor == 0
+
+
 def test_the_supervisor_off_is_the_loop_without_it():
     """supervisor.enabled = false: no supervisor state moves, whatever happens."""
     d = D.load_design("strut", {"supervisor.enabled": False})
