@@ -259,8 +259,8 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     if window < 4:
         raise YkgenError(f"the window must hold at least 4 samples, got {window} at {pl.fs:g} Hz", file,
                          "supervisor.window_s")
-    if window < basis.n_q:
-        raise YkgenError(f"the window must hold at least n_q = {basis.n_q} samples, got {window} at {pl.fs:g} Hz",
+    if window < basis.n_q + 1:
+        raise YkgenError(f"the window must hold at least n_q + 1 = {basis.n_q + 1} samples, got {window} at {pl.fs:g} Hz",
                          file, "supervisor.window_s")
     if window > 100000:
         raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")

@@ -446,10 +446,10 @@ class Regulator:
                 self.status |= STATUS_THETA_RESET
                 self.n_resets = (self.n_resets + 1) & 0xFFFFFFFF
         if self.sv:
-            # theta's bound and its snapshot, one element a sample over the window's last n_q
-            # samples: the window's end then costs little more than any other sample
-            i = self.sv_n - (self.sv_window - self.n_q) - 1
-            if i >= 0:
+            # theta's bound and its snapshot, one element a sample over the n_q samples before
+            # the window's last: the window's end, which judges it, then does none of this
+            i = self.sv_n - (self.sv_window - self.n_q)
+            if 0 <= i < self.n_q:
                 self.theta_snap[(self.sv_slot + 2) % 3, i] = self.theta[i]
                 if not (-self.sv_theta <= self.theta[i] <= self.sv_theta):
                     self.sv_flag = 1

@@ -146,6 +146,16 @@ def test_identify_writes_a_design_file_and_its_page(tmp_path, capsys):
     assert (tmp_path / "page" / "secondary_frequency.png").exists()
     printed = capsys.readouterr().out
     assert "chosen by Akaike's criterion" in printed and "fit (normalized RMS" in printed
+    # the validation's gain error as a commented [uncertainty] section: uncommented, the
+    # range is the stated error in dB, and the design checks it
+    import json
+    err = [p for p in json.loads((tmp_path / "page" / "identify.json").read_text())["paths"]
+           if p["path"] == "secondary"][0]["frequency"]["max_gain_error_db"]
+    lo, hi = map(float, re.search(r"^# gain_scale = \[(\S+), (\S+)\]$", text, re.M).groups())
+    assert 20 * np.log10(hi) == pytest.approx(err, abs=0.01) and 20 * np.log10(lo) == pytest.approx(-err, abs=0.01)
+    live = tmp_path / "live.toml"
+    live.write_text(text.replace("# [uncertainty]\n# gain_scale", "[uncertainty]\ngain_scale"))
+    assert D.load_design(str(live)).config["uncertainty"]["gain_scale"] == [lo, hi]
     # its own earlier output is replaced; a file it did not write is refused and kept
     assert main(["identify", str(rec), "-o", str(out), "--order", "6"]) == 0
     assert "order 6 (given)" in out.read_text()

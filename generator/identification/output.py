@@ -92,7 +92,23 @@ def design_text(results, name, command, like=None):
                          f"{f['band_hz'][0]:.1f}-{f['band_hz'][1]:.1f} Hz (coherence >= {f['coherence_min']:g})")
         lines += [f"[plant.{r.path}]", f"sample_rate_hz = {_num(rec.fs)}", f"A = {_matrix(A)}", f"B = {_vector(B)}",
                   f"C = {_vector(C)}", f"D = {_num(m.D)}", ""]
+    lines += uncertainty_hint(results, like)
     return "\n".join(lines)
+
+
+def uncertainty_hint(results, like):
+    """The secondary path's gain error from the validation, as a commented [uncertainty]
+    section that ``ykgen design`` checks once uncommented (docs/robustness.md): a comment, so
+    that a design file identify writes never fails ``generate`` by itself."""
+    sec = next((r for r in results if r.path == "secondary"), None)
+    if sec is None or not sec.frequency["band_hz"] or (like is not None and re.search(r"^\s*\[uncertainty\]", like, re.M)):
+        return []
+    e = float(sec.frequency["max_gain_error_db"])
+    lo, hi = np.floor(1000 * 10 ** (-e / 20)) / 1000, np.ceil(1000 * 10 ** (e / 20)) / 1000
+    return [f"# The validation puts the secondary path's gain within {e:.2f} dB of the H1 estimate. To have",
+            "# `ykgen design` check the design against that (and against what else you know of the",
+            "# model's error, docs/robustness.md, \"Stated uncertainty\"), uncomment:",
+            "# [uncertainty]", f"# gain_scale = [{lo:g}, {hi:g}]", ""]
 
 
 def default_name(out):
