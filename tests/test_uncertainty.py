@@ -70,5 +70,7 @@ def test_the_check_tells_a_held_bound_from_a_broken_one(capsys, tmp_path):
     out = tmp_path / "gen"
     code, stdout, _ = _run(capsys, tmp_path, "frequency_scale = [0.95, 1.0]\n", "generate", "-o", out)
     assert code == 1 and "does not hold its stated uncertainty" in stdout and not out.exists()
+    code, stdout, _ = _run(capsys, tmp_path, "frequency_scale = [0.95, 1.0]\n", "design")
+    assert code == 1 and "stated uncertainty: NOT met" in stdout and "frequency x0.95" in stdout
     code, stdout, _ = _run(capsys, tmp_path, "gain_scale = [0.7, 1.0]\nextra_delay = 1\n", "design")
     assert code == 0 and "stated uncertainty: met" in stdout
