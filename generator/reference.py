@@ -481,7 +481,12 @@ class Regulator:
             "vf_s": np.array([self.vf_s], t),
             "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev], t),
             "theta_snap": self.theta_snap.ravel().copy(),
-            "status": np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
-                                self.phase, self.sv_level, self.sv_n, self.sv_grow,
-                                self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over, self.sv_skip, self.sv_pending, self.sv_rail], np.uint32),
+            "status": self.status_fields(),
         }
+
+    def status_fields(self):
+        """The integer fields, in the order verify.STATUS_FIELDS names them."""
+        return np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
+                         self.phase, self.sv_level, self.sv_n, self.sv_grow,
+                         self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over,
+                         self.sv_skip, self.sv_pending, self.sv_rail], np.uint32)

@@ -210,15 +210,23 @@ def state_sizes(dm):
 
 
 def ref_row(ref, sizes, t):
-    """The reference's real-typed state in NAME_t's layout (LAYOUT), and its status fields."""
-    rs = ref.state()
+    """The reference's real-typed state in NAME_t's layout (LAYOUT), and its status fields:
+    Regulator.state() in LAYOUT's order, read straight from the regulator's fields (it runs
+    after every sample of a proof, where the dictionary and its small arrays cost more than
+    the comparison)."""
+    n, U = ref.n_q, ref.U
+    arrays = (ref.xh, ref.xv, ref.xc, ref.xf, ref.bank_r.state(), ref.bank_v.state(), ref.bank_r.psi, ref.theta,
+              np.array(ref.D, t), np.array([U[i][j] for j in range(n) for i in range(j)], t))
     parts = []
-    for k in LAYOUT:
-        a = rs[k]
-        if len(a) < sizes[k]:  # C pads empty arrays to one element
-            a = np.concatenate([a, np.zeros(sizes[k] - len(a), t)])
+    for k, a in zip(LAYOUT, arrays):
         parts.append(a)
-    return np.concatenate(parts), rs["status"]
+        if len(a) < sizes[k]:  # C pads empty arrays to one element
+            parts.append(np.zeros(sizes[k] - len(a), t))
+    # r, p_r, yq, u, vf_s and sv_sums, one element each but sv_sums' three
+    parts.append(np.array([ref.r, ref.bank_r.p if ref.bank_r.kind == "laguerre" else 0.0, ref.yq, ref.u,
+                           ref.vf_s, ref.sv_sy, ref.sv_s0, ref.sv_prev], t))
+    parts.append(ref.theta_snap.ravel())
+    return np.concatenate(parts), ref.status_fields()
 
 
 class Lockstep:
