@@ -99,6 +99,19 @@ def _modes(name):
     return "\n".join(lines), {}
 
 
+#: the model error the strut's robustness pages quote: the issue's own mismatch grid
+STATED = {"uncertainty.frequency_scale": [0.95, 1.05], "uncertainty.damping_scale": [0.5, 2.0],
+          "uncertainty.gain_scale": [0.7, 1.4], "uncertainty.extra_delay": 1}
+
+
+def _uncertainty(name):
+    """`ykgen design`'s stated-uncertainty lines for the example with STATED added."""
+    from ykgen import design as D, uncertainty as U
+    d = D.load_design(name, STATED)
+    res = U.check(d)
+    return U.summary(d, res), res
+
+
 def _identify():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import bench_identify
@@ -135,6 +148,8 @@ SOURCES = {
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1", "--seconds", "2"]),
     "spec-gipsa": lambda: _spec("gipsa"),
     "identify-strut": _identify,
+    "uncertainty-strut": lambda: _uncertainty("strut"),
+    "uncertainty-gipsa": lambda: _uncertainty("gipsa"),
     "robustness-strut": lambda: _cli(["robustness", "strut", "--engine", "c"]),
     "supervisor-strut": lambda: _bench("bench_supervisor", ["strut", "--seconds", "0.2"]),
     "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
