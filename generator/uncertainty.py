@@ -70,12 +70,22 @@ def check(design):
                                                             design.tones_hz)
     f = np.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, MARGIN_POINTS)
 
+    beta = design.basis.freqresp(np.exp(2j * np.pi * f * design.plant.dt))
+    Fz = design.Fz.freqresp(f)
+
     def judge(G):
         radii = [youla.frozen_loop_radius(G, design.central, design.basis, design.Fz, th) for th in thetas]
         if max(radii) >= 1.0:
             return radii[0], max(radii[1:]), None
-        m = min(youla.modulus_margin(G, design.central, design.basis, design.Fz, th, f) for th in thetas)
-        return radii[0], max(radii[1:]), m
+        # the T blocks of the true plant's interconnection once, then each theta's loop as
+        # their LFT with Q: S = T11 + T12 Q T21 / (1 - T22 Q) (youla.modulus_margin gives the
+        # same from the loop's state space, a dense solve per point and theta)
+        T11, T12, T21, T22 = youla.t_blocks(G, design.central, f)
+        worst = 0.0
+        for th in thetas:
+            Q = (beta @ th) * Fz
+            worst = max(worst, float(np.max(np.abs(T11 + T12 * Q * T21 / (1.0 - T22 * Q)))))
+        return radii[0], max(radii[1:]), 1.0 / worst
 
     _, _, nominal = judge(design.G)
     rows = []

@@ -56,6 +56,20 @@ def test_the_modulus_margin_is_one_over_the_youla_sensitivity_on_the_model():
     assert m == pytest.approx(1.0 / np.max(np.abs(S)), rel=1e-8)
 
 
+def test_the_checks_margin_is_the_loops_on_a_perturbed_plant():
+    """The check takes the margin from the true plant's T blocks (an LFT with Q); the frozen
+    loop's own state space must give the same, on a plant that is not the model."""
+    from ykgen import simulate as S
+    from ykgen.mismatch import mismatched
+    d = D.load_design("strut", {"uncertainty.gain_scale": [1.0, 1.4]})
+    row = U.check(d)["rows"][0]
+    G = S.true_secondary(d, mismatched(S.scenario(d, "case1"), "gain", 1.4))
+    thetas = [np.zeros(d.basis.n_q)] + D.tone_set_thetas(d.G, d.central, d.basis, d.Fz, d.tones_hz)
+    f = np.geomspace(1e-3 * d.plant.fs, 0.499 * d.plant.fs, U.MARGIN_POINTS)
+    direct = min(youla.modulus_margin(G, d.central, d.basis, d.Fz, th, f) for th in thetas)
+    assert row["margin"] == pytest.approx(direct, rel=1e-6)
+
+
 def test_the_check_tells_a_held_bound_from_a_broken_one(capsys, tmp_path):
     """A design with every key at its default on the strut's plant: its loop with theta*
     frozen holds a gain x0.7 and one sample of delay, and not modal frequencies x0.95. The
