@@ -257,7 +257,7 @@ def memory(ctx, arrays, consts):
     size = 4 if ctx["real"] == "float" else 8
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
-    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's eleven
+    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's twelve
     ints = 21 * 4
     pad = (-ints) % size
     n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])

@@ -340,9 +340,9 @@ class polynomial_hint:
         moved = ""
         if self.den is not None and self.den.size > 2:
             lo, hi = self.spread()
-            if hi - lo > 1e-9:
-                moved = (f"; changing each coefficient by one rounding (a relative 1e-16) puts its largest "
-                         f"|root| anywhere from {lo:.6g} to {hi:.6g}")
+            if lo < 1.0 <= hi or (hi - lo > 1e-9 and self.order > 8):
+                moved = (f"; changing each coefficient by one rounding (a relative 2.2e-16 at most) puts its "
+                         f"largest |root| anywhere from {lo:.6g} to {hi:.6g}")
         if self.order > 8 or moved:
             raise YkgenError(
                 f"{err.problem}. This model came as a transfer function of order {self.order}: its "

@@ -14,6 +14,8 @@ smallest distance of the loop's Nyquist curve to the critical point, 1 / max |S|
 worst of them. ``ykgen robustness`` maps the same mismatches with the theta values the
 adaptation really reaches on the design's scenarios, and the closed loop with the supervisor.
 """
+import copy
+
 import numpy as np
 
 from . import simulate as S, youla
@@ -42,9 +44,12 @@ def validate(cfg, plant, basis, file=None):
     moves a mode beyond Nyquist, or a delay longer than a delay basis's memory."""
     u = cfg["uncertainty"]
     if u["frequency_scale"] is not None:
+        # the modes plant.perturbed moves: complex pairs damped below LIGHT_DAMPING (a real
+        # pole, negative ones included, is not a mode and does not move)
         lam = np.linalg.eigvals(plant.secondary.A)
-        s = np.log(lam[np.abs(lam) > 0].astype(complex)) * plant.fs
-        light = s[(np.abs(s.imag) > 0) & (-s.real < LIGHT_DAMPING * np.abs(s))]
+        lam = lam[(lam.imag > 1e-12 * np.maximum(1.0, np.abs(lam))) & (np.abs(lam) > 0)]
+        s = np.log(lam.astype(complex)) * plant.fs
+        light = s[-s.real < LIGHT_DAMPING * np.abs(s)]
         if light.size:
             top = float(np.max(np.abs(light))) / (2 * np.pi)
             hi = u["frequency_scale"][1]
@@ -88,9 +93,12 @@ def check(design):
         return radii[0], max(radii[1:]), 1.0 / worst
 
     _, _, nominal = judge(design.G)
+    # the model itself, whatever mismatches the design file's [simulation] gives its scenarios
+    model = copy.copy(S.scenario(design, "case1"))
+    model.mismatch, model.plant_frequency_scale, model.plant_damping_scale = {}, 1.0, 1.0
     rows = []
     for kind, value in bounds:
-        c, fr, m = judge(S.true_secondary(design, mismatched(S.scenario(design, "case1"), kind, value)))
+        c, fr, m = judge(S.true_secondary(design, mismatched(model, kind, value)))
         rows.append({"kind": kind, "value": value, "central_radius": c, "frozen_radius": fr, "margin": m})
     return {"rows": rows, "met": all(r["margin"] is not None for r in rows), "nominal_margin": nominal,
             "theta_sets": len(thetas) - 1}

@@ -359,8 +359,9 @@ def random_sequence(rng, n, coeffs):
     ys[bad] = rng.choice([np.nan, np.inf, -np.inf, 100.0 * float(coeffs["y_max"])], size=len(bad))
     sv = coeffs.get("supervisor")
     if sv:
-        # a loop at the rail: finite measurements beyond the limit, one in five valid, for
-        # three and a half windows from an eighth of the way in (the supervisor's rail steps)
+        # a loop at the rail: finite measurements beyond the limit, one in five valid, from an
+        # eighth of the way in, for three and a half windows or a quarter of the sequence,
+        # whichever is shorter (the supervisor's rail steps, where a window fits in it)
         w = int(sv["window"])
         a, m = n // 8, min(7 * w // 2, n // 4)
         rail = np.where(np.arange(m) % 2 == 0, 2.0, -2.0) * float(coeffs["y_max"])

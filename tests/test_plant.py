@@ -174,3 +174,12 @@ def test_conditioned_keeps_a_modal_form_as_close_as_the_models_own_rounding():
     gc = frequency_response(c.A, c.B.reshape(-1, 1), c.C.reshape(1, -1), z)[:, 0, 0]
     dev = np.max(np.abs(g - gc)) / np.max(np.abs(g))
     assert 1e-6 < dev <= 4 * rounding_sensitivity(ss)
+
+
+def test_a_really_unstable_low_order_transfer_function_is_not_blamed_on_its_polynomial():
+    """(z - 1.1)^2: one rounding of its coefficients keeps its roots outside the unit circle,
+    so the message is the plain one, without the hint about the polynomial."""
+    den = np.poly([1.1, 1.1])
+    with pytest.raises(YkgenError) as e:
+        plant.from_tf([0.0, 1.0], den, 1e-3)
+    assert "outside the unit circle" in str(e.value) and "rounding" not in str(e.value)

@@ -88,3 +88,24 @@ def test_the_check_tells_a_held_bound_from_a_broken_one(capsys, tmp_path):
     assert code == 1 and "stated uncertainty: NOT met" in stdout and "frequency x0.95" in stdout
     code, stdout, _ = _run(capsys, tmp_path, "gain_scale = [0.7, 1.0]\nextra_delay = 1\n", "design")
     assert code == 0 and "stated uncertainty: met" in stdout
+
+
+def test_a_real_pole_near_z_minus_one_is_not_a_mode_near_nyquist():
+    """A negative real pole's log has the imaginary part pi fs: it is not a lightly damped
+    mode, plant.perturbed does not move it, and a frequency range must not be refused for it."""
+    import scipy.linalg
+    from ykgen.plant import StateSpace
+    fs, f0, zeta = 2000.0, 100.0, 0.02
+    p = np.exp(complex(-zeta * 2 * np.pi * f0, 2 * np.pi * f0 * np.sqrt(1 - zeta ** 2)) / fs)
+    A = scipy.linalg.block_diag([[p.real, p.imag], [-p.imag, p.real]], [[-0.9]])
+    ss = StateSpace(A, np.array([0.0, 1.0, 1.0]), np.array([1.0, 0.0, 0.1]), 1 / fs)
+    d = D.from_model(ss, overrides={"youla.tones_hz": [80.0], "uncertainty.frequency_scale": [1.0, 2.0]})
+    assert d.config["uncertainty"]["frequency_scale"] == [1.0, 2.0]
+
+
+def test_the_window_leaves_the_snapshot_off_the_sample_that_acts():
+    """theta's snapshot takes the n_q samples before a window's last; the window's first is
+    where the last verdict acts (and may move theta), so a window needs n_q + 2 samples."""
+    with pytest.raises(Exception, match="at least n_q \\+ 2 = 12 samples, got 11"):
+        D.load_design("strut", {"supervisor.window_s": 11 / 2000})
+    D.load_design("strut", {"supervisor.window_s": 12 / 2000})
