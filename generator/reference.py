@@ -336,10 +336,9 @@ class Regulator:
 
     def _rail_window(self):
         t = self.t
+        # sv_skip, set by the caller, makes the next window neutral, as after any rejected
+        # measurement; a verdict not yet acted on is overridden: bad wins
         self.sv_rail = self.sv_n = self.sv_flag = self.sv_over = self.sv_grow = 0
-        # the next window is neutral, as after any rejected measurement; a verdict not yet
-        # acted on is overridden: bad wins
-        self.sv_skip = 2
         self.sv_sy = self.sv_s0 = t(0.0)
         self.sv_pending = SV_BAD
 
