@@ -23,6 +23,19 @@ def _check_json(path, kind):
     check_file(path, kind)
 
 
+def _platform(d):
+    """The platform commands' module when ``d`` is a platform design, else None."""
+    from .platform import commands
+    return commands if commands.is_platform(d) else None
+
+
+def _single(d, command):
+    """Refuse a platform design in a command that takes one channel."""
+    if _platform(d):
+        _platform(d).unsupported(command)
+    return d
+
+
 def _positive(value, option, integer=False, at_most=None, zero_ok=False):
     """Check a numeric option; its message names the option."""
     ok = math.isfinite(value) and (value >= 0 if zero_ok else value > 0)
@@ -56,6 +69,8 @@ def cmd_design(args):
     from .design import coefficients
     from . import uncertainty
     d = load_design(args.design, _overrides(args))
+    if _platform(d):
+        return _platform(d).design(args, d)
     coefficients(d)   # the realizations `generate` needs: a design it would refuse is refused here
     print(design_summary(d))
     res = uncertainty.check(d)
@@ -70,8 +85,11 @@ def cmd_simulate(args):
     from . import simulate as sim
     _check_json(args.json, "simulate")
     d = load_design(args.design, _overrides(args))
+    if _platform(d):
+        return _platform(d).simulate(args, d, _write_json)
     if args.true_plant:
-        d = sim.on_plant(d, load_design(args.true_plant).plant, f"the true plant ({args.true_plant})")
+        d = sim.on_plant(d, _single(load_design(args.true_plant), "simulate --true-plant").plant,
+                         f"the true plant ({args.true_plant})")
     names = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     scenarios = [sim.scenario(d, n) for n in names]  # all checked before any runs
     make = None
@@ -101,7 +119,7 @@ def cmd_robustness(args):
         if not args.plot.endswith(".png"):
             raise YkgenError(f"--plot: '{args.plot}' must be a .png file")
         check_new_or_own(args.plot)
-    d = load_design(args.design, _overrides(args))
+    d = _single(load_design(args.design, _overrides(args)), "robustness")
     if args.closed_loop and d.supervisor is None:
         raise YkgenError("--closed-loop compares the loop with and without the supervisor: this design has "
                          "[supervisor] enabled = false")
@@ -164,6 +182,8 @@ def cmd_generate(args):
     check_dir(Path(args.output), "generate", "the generated code")  # before any work
     from . import uncertainty
     d = load_design(args.design, _design_overrides(args))
+    if _platform(d):
+        return _platform(d).generate(args, d)
     res = uncertainty.check(d)
     if res is not None and not res["met"]:
         # like a budget that is not met: the run fails, and nothing is written
@@ -195,6 +215,11 @@ def cmd_verify(args):
         ov.pop("precision", None)
         precisions = ["float32", "float64"]
     d = load_design(args.design, ov)
+    if _platform(d):
+        if matrix_wanted or args.scenario:
+            raise YkgenError("a platform is verified on case one, case two and random sequences; --matrix, --cc, "
+                             "--cflags and --scenario take a single-channel design")
+        return _platform(d).verify(args, d, _write_json)
     scen = sim.expand_names(d, args.scenario or sim.scenario_names(d))
     for n in scen:
         sim.scenario(d, n)  # unknown names fail before any work
@@ -354,7 +379,7 @@ def cmd_report(args):
     if args.segment_seconds is not None:
         _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
     check_dir(Path(args.output), "report", "the report")  # before any work
-    d = load_design(args.design, _overrides(args))
+    d = _single(load_design(args.design, _overrides(args)), "report")
     # a progress bar is for a person watching: none in a log or a pipe
     doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet and sys.stderr.isatty())
     print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")
@@ -368,7 +393,7 @@ def cmd_pil(args):
     if args.seconds is not None:
         _positive(args.seconds, "--seconds", at_most=3600.0)
     pil.board(args.target)  # unknown names fail before any work
-    d = load_design(args.design, _design_overrides(args))
+    d = _single(load_design(args.design, _design_overrides(args)), "pil")
     r = pil.run_pil(d, args.target, args.scenario, args.seconds, args.toolchain, keep_trace=False)
     print(_format_metrics(d, r["metrics"]))
     print(pil.summary(r))

@@ -199,6 +199,45 @@ def _model_source(v, key):
     return v
 
 
+def _vector3(v, key):
+    if not isinstance(v, list) or len(v) != 3:
+        raise YkgenError(f"must be a point [x, y, z] in metres, got {_short(v)}", key=key)
+    return _numlist(3)(v, key)
+
+
+def _inertia(v, key):
+    """"auto", the principal moments [Ixx, Iyy, Izz] or a 3 x 3 matrix (kg m^2, platform frame)."""
+    if v == AUTO:
+        return v
+    if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
+        return [_numlist(3, max_len=3)(r, key) for r in v]
+    if isinstance(v, list) and len(v) == 3:
+        return _numlist(3, max_len=3)(v, key)
+    raise YkgenError(f"must be \"auto\", [Ixx, Iyy, Izz] or a 3 x 3 matrix, got {_short(v)}", key=key)
+
+
+def _joints(v, key):
+    if not (isinstance(v, list) and len(v) == 6 and all(isinstance(r, list) and len(r) == 3 for r in v)):
+        raise YkgenError(f"must be six points [[x, y, z], ...] in metres, got {_short(v)}", key=key)
+    return [_numlist(3, max_len=3)(r, key) for r in v]
+
+
+DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def _dofs(v, key):
+    if not isinstance(v, list) or not v:
+        raise YkgenError(f"must be a non-empty list of degrees of freedom ({', '.join(DOF_NAMES)}), got {_short(v)}",
+                         key=key)
+    for d in v:
+        if d not in DOF_NAMES:
+            raise YkgenError(f"unknown degree of freedom {d!r}{did_you_mean(str(d), DOF_NAMES)}; known: "
+                             f"{', '.join(DOF_NAMES)}", key=key)
+    if len(set(v)) < len(v):
+        raise YkgenError("lists a degree of freedom more than once", key=key)
+    return list(v)
+
+
 # section -> key -> (validator, default)
 SCHEMA = {
     "": {
@@ -206,7 +245,7 @@ SCHEMA = {
         "precision": (_choice("float32", "float64"), "float32"),
     },
     "plant": {
-        "example": (_choice("strut", "gipsa"), None),
+        "example": (_choice("strut", "gipsa", "hexapod"), None),
         "secondary": (_model_source, None),
         "primary": (_model_source, None),
         "computational_delay": (_bool, False),
@@ -271,6 +310,21 @@ SCHEMA = {
         "theta_factor": (_num(1, 1e6), 10.0),
         "ratio_windows": (_num(1, 1000, integer=True), 2),
         "dwell_s": (_num(0, 3600, lo_open=True), 1.0),
+    },
+    "hexapod": {
+        "cube_edge_m": (_num(1e-3, 10), 0.1),
+        "payload_mass_kg": (_num(0, 1e6, lo_open=True), 4.0),
+        "payload_inertia_kg_m2": (_inertia, AUTO),
+        "payload_com_m": (_vector3, [0.0, 0.0, 0.0]),
+        "base_mass_kg": (_num(0, 1e6, lo_open=True), 12.0),
+        "base_inertia_kg_m2": (_inertia, AUTO),
+        "base_joints_m": (_joints, None),
+        "payload_joints_m": (_joints, None),
+        "coupling_scale": (_num(0, 10), 1.0),
+        "strut_spread": (_num(0, 0.5), 0.0),
+        "spread_seed": (_num(0, 2 ** 32 - 1, integer=True), 1),
+        "disturbance_dof": (_dofs, list(DOF_NAMES)),
+        "design_on": (_choice("each", "nominal", "modal"), "each"),
     },
     "simulation": {
         "noise_std": (_num(0, MAX_SIGNAL), 0.002),
@@ -373,6 +427,9 @@ def validate(raw, file=None):
                          "or a [plant.secondary] model", file, "plant")
     if p["example"] is not None and p["secondary"] is not None:
         raise YkgenError("give either plant.example or [plant.secondary], not both", file, "plant")
+    if "hexapod" in raw and p["example"] != "hexapod":
+        raise YkgenError("[hexapod] describes the platform of plant.example = \"hexapod\"; this design's plant is "
+                         "another", file, "hexapod")
     return out
 
 

@@ -18,6 +18,7 @@ from .realization import DENSE_REMEDY, modal_form
 EXAMPLES = {
     "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
     "gipsa": "the identified GIPSA-lab active suspension at 800 Hz (Landau et al. benchmark)",
+    "hexapod": "six of the strut in a cubic-hexapod Stewart platform: one regulator per strut-space mode",
 }
 
 
@@ -66,7 +67,8 @@ def example_text(name):
 
 
 def load_design(spec, overrides=None):
-    """A Design from an example's name or a design file's path."""
+    """A Design from an example's name or a design file's path; a platform.multi.PlatformDesign
+    when the plant is the hexapod."""
     if spec is None:
         spec = "strut"
     spec = str(spec)
@@ -80,6 +82,9 @@ def load_design(spec, overrides=None):
             raise YkgenError(f"no such design file, and not an example name ({', '.join(EXAMPLES)})", spec)
         cfg = cfgmod.load(p, overrides)
         base, file = p.parent, str(p)
+    if cfg["plant"]["example"] == "hexapod":
+        from .platform.multi import build as build_platform
+        return build_platform(cfg, file)
     return build(cfg, base, file)
 
 
@@ -90,6 +95,9 @@ def _plant(cfg, base, file):
         pl = plantmod.strut()
     elif p["example"] == "gipsa":
         pl = plantmod.gipsa()
+    elif p["example"] == "hexapod":
+        raise YkgenError("the hexapod is a platform of six struts, not one plant: load its design file with "
+                         "load_design", file, "plant.example")
     else:
         sec = models.from_source(p["secondary"], "secondary path", file, "plant.secondary", base, delay)
         pri = None

@@ -1,0 +1,196 @@
+"""Bit-for-bit proof of the platform's C: each unit as a single-channel regulator
+(verify.verify_dir, every state), then the platform unit, compiled with its units through
+cffi, in lockstep with the reference's PlatformRegulator: the six commands and each channel's
+theta and status compared as bits every sample, on the coupled platform's scenarios and on
+random measurement sequences."""
+import importlib.util
+import itertools
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .. import simulate as sim
+from .. import verify as ver
+from ..errors import YkgenError
+from ..reference import DTYPES
+from . import codegen
+from . import run as prun
+from .multi import N_CHANNELS
+
+_counter = itertools.count()
+
+
+def build(directory, pd):
+    """Compile the platform unit in ``directory`` with its units; returns (ffi, lib)."""
+    import cffi
+    directory = Path(directory).resolve()
+    name = pd.name
+    if not (directory / f"{name}.h").exists():
+        raise YkgenError(f"no {name}.h in '{directory}'")
+    text = (directory / f"{name}.h").read_text()
+    R = "float" if f"typedef float {name}_real_t;" in text else "double"
+    ffi = cffi.FFI()
+    ffi.cdef(f"""
+typedef {R} {name}_real_t;
+typedef struct {{ ...; }} {name}_t;
+void {name}_init({name}_t *s);
+void {name}_output(const {name}_t *s, {R} u[{N_CHANNELS}]);
+void {name}_update({name}_t *s, const {R} y[{N_CHANNELS}]);
+uint32_t {name}_status(const {name}_t *s);
+const {R} *{name}_theta(const {name}_t *s, int channel);
+void {name}_set_adaptation({name}_t *s, int mode);
+""")
+    units = pd.unit_names()
+    modname = f"_ykp_{name}_{os.getpid()}_{next(_counter)}"
+    ffi.set_source(modname, f'#include "{name}.h"',
+                   sources=[str(directory / f"{s}.c") for s in [name] + units],
+                   include_dirs=[str(directory)], extra_compile_args=ver.CFLAGS, extra_link_args=["-Wl,-Bsymbolic"])
+    with tempfile.TemporaryDirectory(prefix="ykgen-verify-") as tmp:
+        try:
+            so = ffi.compile(tmpdir=tmp, verbose=False)
+        except Exception as e:
+            raise YkgenError(f"compiling the platform '{directory / (name + '.c')}' failed: {e}") from None
+        spec = importlib.util.spec_from_file_location(modname, so)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    return mod.ffi, mod.lib, R
+
+
+class CPlatform:
+    """The compiled platform unit, with PlatformRegulator's interface."""
+
+    def __init__(self, ffi, lib, name, precision, nq):
+        self.ffi, self.lib, self.name, self.nq = ffi, lib, name, nq
+        self.t = DTYPES[precision]
+        self.R = "float" if precision == "float32" else "double"
+        self.s = ffi.new(f"{name}_t *")
+        getattr(lib, f"{name}_init")(self.s)
+        self._u = ffi.new(f"{self.R}[{N_CHANNELS}]")
+        self._y = ffi.new(f"{self.R}[{N_CHANNELS}]")
+
+    def output(self):
+        getattr(self.lib, f"{self.name}_output")(self.s, self._u)
+        return np.frombuffer(self.ffi.buffer(self._u), self.t).copy()
+
+    def update(self, y):
+        for i, v in enumerate(np.asarray(y, np.float64)):
+            self._y[i] = float(v)
+        getattr(self.lib, f"{self.name}_update")(self.s, self._y)
+
+    @property
+    def theta(self):
+        th = getattr(self.lib, f"{self.name}_theta")
+        size = np.dtype(self.t).itemsize * self.nq
+        return np.stack([np.frombuffer(self.ffi.buffer(th(self.s, j), size), self.t) for j in range(N_CHANNELS)])
+
+    @property
+    def status(self):
+        return int(getattr(self.lib, f"{self.name}_status")(self.s))
+
+    def set_adaptation(self, on):
+        getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
+
+
+def compiled(pd, precision=None):
+    """``make()`` giving a fresh CPlatform of the design: the engine of ``simulate --engine c``."""
+    precision = precision or pd.precision
+    with tempfile.TemporaryDirectory(prefix="ykgen-engine-") as tmp:
+        codegen.generate(pd, tmp, precision)
+        ffi, lib, _ = build(tmp, pd)
+    nq = pd.channels[0].basis.n_q
+    return lambda: CPlatform(ffi, lib, pd.name, precision, nq)
+
+
+def _bits(a):
+    a = np.asarray(a)
+    u = a.view(np.uint32 if a.dtype == np.float32 else np.uint64).copy()
+    u[np.isnan(a)] = 0      # NaN payloads differ between hosts; a NaN is a NaN
+    return u
+
+
+class _Lockstep:
+    def __init__(self, creg, ref, run_name):
+        self.creg, self.ref, self.run = creg, ref, run_name
+        self.samples = 0
+        self.mismatch = None
+
+    def check(self, k):
+        if self.mismatch is not None:
+            return
+        for what, a, b in (("command", self.creg.output(), self.ref.output()),
+                           ("theta", self.creg.theta, self.ref.theta)):
+            if not np.array_equal(_bits(a), _bits(b)):
+                self.mismatch = f"{self.run}: sample {k}: the {what} differs (C {a.ravel()[:6]}, reference {b.ravel()[:6]})"
+                return
+        st = 0
+        for s in self.ref.status:
+            st |= s
+        if self.creg.status != st:
+            self.mismatch = f"{self.run}: sample {k}: the status differs (C {self.creg.status:#x}, reference {st:#x})"
+        self.samples += 1
+
+
+def verify_platform(pd, directory, precision, scenarios=("case1", "case2"), seconds=2.0, random_runs=2,
+                    random_samples=2000, seed=0):
+    """The platform unit against the reference: returns {"runs": [...], "ok": bool, "mismatch": str|None}."""
+    ffi, lib, R = build(directory, pd)
+    if R != ("float" if precision == "float32" else "double"):
+        raise YkgenError(f"'{directory}' holds {R} code, not {precision}")
+    nq = pd.channels[0].basis.n_q
+    out = {"runs": [], "ok": True, "mismatch": None}
+
+    def fresh():
+        return CPlatform(ffi, lib, pd.name, precision, nq), prun.PlatformRegulator(pd, precision)
+
+    for name in scenarios:
+        sc = sim.shortened(prun.scenario(pd, name), seconds)
+        creg, ref = fresh()
+        ls = _Lockstep(creg, ref, f"scenario {name}")
+
+        def step(k, y, reg):
+            creg.update(y)
+            ls.check(k)
+        prun.run(pd, sc, precision, regulator=ref, on_sample=step)
+        out["runs"].append({"run": ls.run, "samples": ls.samples})
+        if ls.mismatch:
+            out.update(ok=False, mismatch=ls.mismatch)
+            return out
+    rng = np.random.default_rng(seed)
+    from ..design import coefficients
+    coeffs = coefficients(pd.channels[0])
+    for i in range(random_runs):
+        creg, ref = fresh()
+        ls = _Lockstep(creg, ref, f"random sequence {i}")
+        cols = [ver.random_sequence(rng, random_samples, coeffs) for _ in range(N_CHANNELS)]
+        ys = np.stack([c[0] for c in cols], axis=1)
+        actions = cols[0][1]
+        for k in range(random_samples):
+            if actions[k]:
+                on = actions[k] == 2
+                creg.set_adaptation(on)
+                for r in ref.regs:
+                    r.adapt = on
+            ref.update(ys[k])
+            creg.update(ys[k])
+            ls.check(k)
+            if ls.mismatch:
+                break
+        out["runs"].append({"run": ls.run, "samples": ls.samples})
+        if ls.mismatch:
+            out.update(ok=False, mismatch=ls.mismatch)
+            return out
+    return out
+
+
+def verify_all(pd, directory, precision, scenarios=("case1", "case2"), random_runs=2, random_samples=2000,
+               platform_seconds=2.0):
+    """Every unit (verify.verify_dir on its own strut's scenarios) and the platform unit."""
+    units = []
+    for u, d, idx in codegen.channel_designs(pd):
+        rep = ver.verify_dir(d, directory, precision, scenarios, random_runs, random_samples)
+        units.append((u, idx, rep))
+        if not rep.ok:
+            return units, None
+    return units, verify_platform(pd, directory, precision, scenarios, platform_seconds, random_runs, random_samples)
