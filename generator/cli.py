@@ -333,6 +333,8 @@ def cmd_size(args):
         if getattr(args, opt) is not None:
             _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
     d = load_design(args.design, _design_overrides(args))
+    if _platform(d):
+        return _platform(d).size(args, d, targets, _write_json)
     jobs = [(d, t) for t in targets]
     if d.realization == "modal" and not args.no_compare:
         # the same design in the dense realization, on the first target, for comparison

@@ -107,11 +107,12 @@ def compiler_command(p, toolchain):
     return [cc, *flags]
 
 
-def build_image(p, gen_dir, name, workdir, toolchain="zig"):
-    """Cross-compile the regulator with the harness; returns the ELF path."""
+def build_image(p, gen_dir, name, workdir, toolchain="zig", harness=None, units=()):
+    """Cross-compile the regulator with the harness (HARNESS, or the text ``harness``) and the
+    sources of ``units`` beside NAME.c; returns the ELF path."""
     workdir = Path(workdir)
     h = workdir / "ykh_harness.c"
-    h.write_text(HARNESS.format(name=name))
+    h.write_text(harness if harness is not None else HARNESS.format(name=name))
     elf = workdir / f"{name}-{p.name}.elf"
     cmd = compiler_command(p, toolchain)
     flags = COMMON + ["-fno-unwind-tables", "-fno-asynchronous-unwind-tables", "-I", str(gen_dir)]
@@ -127,7 +128,8 @@ def build_image(p, gen_dir, name, workdir, toolchain="zig"):
     libs = [] if toolchain == "zig" else ["-lgcc"]
     env = dict(os.environ)
     env.setdefault("ZIG_GLOBAL_CACHE_DIR", str(Path.home() / ".cache" / "ykgen-zig"))
-    r = subprocess.run([*cmd, *flags, str(h), str(Path(gen_dir) / f"{name}.c"), "-o", str(elf), *libs],
+    srcs = [str(Path(gen_dir) / f"{u}.c") for u in (name, *units)]
+    r = subprocess.run([*cmd, *flags, str(h), *srcs, "-o", str(elf), *libs],
                        capture_output=True, text=True, env=env)
     if r.returncode != 0:
         raise YkgenError(f"compiling for {p.name} failed:\n{r.stderr.strip()}")

@@ -152,8 +152,8 @@ def format_metrics(pd, m):
     lines.append("  payload acceleration, min tone suppression: " + ", ".join(
         f"{d['dof']} {d['min_tone_suppression_db']:.1f} dB" for d in m["dofs"]))
     lines.append(f"  worst strut {m['min_strut_suppression_db']:.1f} dB, worst payload DOF "
-                 f"{m['min_dof_suppression_db']:.1f} dB, max |u| {m['max_abs_u']:.3f}, status "
-                 + ", ".join(f"{s:#x}" for s in m["status"]))
+                 f"{m['min_dof_suppression_db']:.1f} dB, max |u| {m['max_abs_u']:.3f}, status (all channels) "
+                 f"{m['status']:#x}")
     assert len(DOF_NAMES) == N_CHANNELS
     return "\n".join(lines)
 
@@ -181,3 +181,29 @@ def simulate(args, pd, write_json):
                                             "sample_rate_hz": pd.fs, "scenarios": results})
     return 0
 
+
+
+def size(args, pd, targets, write_json):
+    from . import sizing
+    if args.fit_orders:
+        raise YkgenError("--fit-orders takes a single-channel design")
+    rows = [sizing.size_platform(pd, t, args.clock_hz, args.scenario, args.seconds, args.toolchain) for t in targets]
+    print(f"platform {pd.name} ({N_CHANNELS} channels as one unit, {pd.fs:g} Hz), clock {args.clock_hz / 1e6:g} MHz, "
+          f"{rows[0]['samples']} samples of scenario {args.scenario} on the coupled platform; cycles are estimates "
+          "from each core's documented instruction timings")
+    print(sizing.markdown(rows))
+    over = []
+    for r in rows:
+        if args.budget_cycles is not None and r["cycles_estimate"]["max"] > args.budget_cycles:
+            over.append(f"over budget: {r['target']}: {r['cycles_estimate']['max']} cycles > budget {args.budget_cycles}")
+        if args.budget_flash is not None and r["flash_bytes"] > args.budget_flash:
+            over.append(f"over budget: {r['target']}: flash {r['flash_bytes']} B > budget {args.budget_flash}")
+        if args.budget_ram is not None and r["ram_bytes"] > args.budget_ram:
+            over.append(f"over budget: {r['target']}: RAM {r['ram_bytes']} B > budget {args.budget_ram}")
+        if not r["bit_exact"]:
+            over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
+    for line in over:
+        print(line)
+    if args.json:
+        write_json(args.json, "size", {"design": pd.name, "targets": rows, "ok": not over})
+    return 1 if over else 0

@@ -124,9 +124,7 @@ class _Lockstep:
             if not np.array_equal(_bits(a), _bits(b)):
                 self.mismatch = f"{self.run}: sample {k}: the {what} differs (C {a.ravel()[:6]}, reference {b.ravel()[:6]})"
                 return
-        st = 0
-        for s in self.ref.status:
-            st |= s
+        st = self.ref.status
         if self.creg.status != st:
             self.mismatch = f"{self.run}: sample {k}: the status differs (C {self.creg.status:#x}, reference {st:#x})"
         self.samples += 1

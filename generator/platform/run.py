@@ -59,7 +59,11 @@ class PlatformRegulator:
 
     @property
     def status(self):
-        return [int(r.status) for r in self.regs]
+        """The OR of the channels' status words (the C unit's NAME_status())."""
+        st = 0
+        for r in self.regs:
+            st |= int(r.status)
+        return st
 
 
 @dataclass
