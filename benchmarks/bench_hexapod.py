@@ -18,8 +18,10 @@ from ykgen import design as D
 from ykgen import simulate as sim
 from ykgen.platform import multi, proof, run as prun, sizing
 
-KAPPAS = (0.0, 0.5, 0.6, 1.0, 1.5, 2.0)
+KAPPAS = (0.5, 0.6, 1.0, 1.5, 2.0)
 SWEEP_SECONDS = 4.0
+#: the coupling at which the struts' own designs also run strut-fails (they pass the check there)
+FAIL_KAPPA = 0.5
 
 
 def platform(**hexapod):
@@ -29,12 +31,13 @@ def platform(**hexapod):
 
 
 def runs(pd, names=("case1", "case2"), seconds=None):
+    """Each scenario's metrics; ``seconds`` {name: s} shortens some."""
     make = proof.compiled(pd)
     out = {}
     for n in names:
         sc = prun.scenario(pd, n)
-        if seconds:
-            sc = sim.shortened(sc, seconds)
+        if seconds and n in seconds:
+            sc = sim.shortened(sc, seconds[n])
         out[n] = prun.run(pd, sc, regulator=make()).metrics
     return out
 
@@ -64,7 +67,7 @@ def main(argv=None):
     doc = {}
     t0 = time.time()
     pd = platform()
-    nominal = runs(pd)
+    nominal = runs(pd, ("case1", "case2", "strut-fails", "strut-saturates"))
     strut = single_strut_case2()
     resp = np.array(summary(nominal["case2"])["response_s"])
     doc["nominal"] = {k: summary(v) for k, v in nominal.items()}
@@ -75,9 +78,13 @@ def main(argv=None):
     print("| scenario | worst strut: min tone suppression | worst payload DOF | supervisor status |")
     print("|---|---|---|---|")
     for k, v in doc["nominal"].items():
-        if isinstance(v, dict):
+        if isinstance(v, dict) and k.startswith("case"):
             print(f"| {k} | {v['min_strut_suppression_db']:.1f} dB | {v['min_dof_suppression_db']:.1f} dB | "
                   f"{v['status']:#x} |")
+    for k in ("strut-fails", "strut-saturates"):
+        v = doc["nominal"][k]
+        print(f"{k} ({prun.STRUT_FAULTS[k][0]}): worst strut {v['min_strut_suppression_db']:.1f} dB, worst payload "
+              f"DOF {v['min_dof_suppression_db']:.1f} dB, status {v['status']:#x}")
     print(f"case two's response, each strut and segment against the single strut's "
           f"({', '.join(f'{x:.3f}' for x in strut)} s): at most {doc['case2_response_difference_s']:.3f} s apart")
     if a.spread:
@@ -99,11 +106,22 @@ def main(argv=None):
     for k in a.kappas:
         p = platform(coupling_scale=k, design_on="each")
         rows, ok = multi.check(p)
-        m = runs(p, ("case1",), SWEEP_SECONDS)["case1"]
+        names = ("case1", "strut-fails") if k == FAIL_KAPPA else ("case1",)
+        ms = runs(p, names, {"case1": SWEEP_SECONDS})
+        m = ms["case1"]
         sweep.append({"coupling_scale": k, "coupling_index": p.platform.coupling(), "check_stable": ok,
                       "max_frozen_radius": max(r for _, r in rows),
                       "min_strut_suppression_db": m["min_strut_suppression_db"], "status": m["status"]})
+        if k == FAIL_KAPPA:
+            f = ms["strut-fails"]
+            doc["each_strut_fails"] = {"coupling_scale": k, "status": f["status"],
+                                       "strut_suppression_db": [s["segments"][0]["min_tone_suppression_db"]
+                                                                for s in f["struts"]]}
     doc["sweep"] = sweep
+    if "each_strut_fails" in doc:
+        f = doc["each_strut_fails"]
+        print(f"\nstrut-fails with the struts' own designs at coupling_scale {f['coupling_scale']:g}: struts "
+              + ", ".join(f"{x:.1f}" for x in f["strut_suppression_db"]) + f" dB, status {f['status']:#x}")
     if sweep:
         print(f"\nthe struts' own designs (design_on = \"each\") as the coupling grows; case one's first "
               f"{SWEEP_SECONDS:g} s on the coupled platform:")
@@ -115,6 +133,8 @@ def main(argv=None):
                   f"{'stable' if r['check_stable'] else 'UNSTABLE'} ({r['max_frozen_radius']:.5f}) | "
                   f"{r['min_strut_suppression_db']:.1f} dB | {r['status']:#x} |")
     sizes = [sizing.size_platform(pd, t, 168e6, seconds=0.25) for t in a.targets]
+    for s in sizes:
+        s["period_percent"] = 100 * s["period_fraction"]
     doc["size"] = sizes
     if sizes:
         print("\nthe six channels as one unit at 168 MHz and 2 kHz:")

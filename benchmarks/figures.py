@@ -153,6 +153,8 @@ SOURCES = {
     "robustness-strut": lambda: _cli(["robustness", "strut", "--engine", "c"]),
     "supervisor-strut": lambda: _bench("bench_supervisor", ["strut", "--seconds", "0.2"]),
     "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
+    "hexapod": lambda: _bench("bench_hexapod", []),
+    "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
 }
 
 

@@ -381,7 +381,13 @@ def cmd_report(args):
     if args.segment_seconds is not None:
         _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
     check_dir(Path(args.output), "report", "the report")  # before any work
-    d = _single(load_design(args.design, _overrides(args)), "report")
+    d = load_design(args.design, _overrides(args))
+    if _platform(d):
+        from .platform import report as platform_report
+        from .platform.proof import compiled
+        doc = platform_report.build(d, args.output, make=compiled(d), segment_s=args.segment_seconds)
+        print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")
+        return 0
     # a progress bar is for a person watching: none in a log or a pipe
     doc = report.build(d, args.output, segment_s=args.segment_seconds, progress=not args.quiet and sys.stderr.isatty())
     print(f"wrote {args.output}/report.html and report.md with {len(doc['figures'])} figures")

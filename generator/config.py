@@ -313,10 +313,10 @@ SCHEMA = {
     },
     "hexapod": {
         "cube_edge_m": (_num(1e-3, 10), 0.1),
-        "payload_mass_kg": (_num(0, 1e6, lo_open=True), 4.0),
+        "payload_mass_kg": (_num(1e-3, 1e5), 4.0),
         "payload_inertia_kg_m2": (_inertia, AUTO),
         "payload_com_m": (_vector3, [0.0, 0.0, 0.0]),
-        "base_mass_kg": (_num(0, 1e6, lo_open=True), 12.0),
+        "base_mass_kg": (_num(1e-3, 1e5), 12.0),
         "base_inertia_kg_m2": (_inertia, AUTO),
         "base_joints_m": (_joints, None),
         "payload_joints_m": (_joints, None),

@@ -358,8 +358,10 @@ class polynomial_hint:
 
 #: Physical parameters of the built-in strut, SI units. Each value carries its reason.
 STRUT_PARAMETERS = {
-    "payload_mass_kg": (2.0, "one sixth of a 12 kg optical payload on a cubic hexapod"),
-    "base_mass_kg": (6.0, "one sixth of the base plate with the vibration generator's armature"),
+    "payload_mass_kg": (2.0, "the share of one strut in a cubic hexapod carrying a 4 kg payload: "
+                        "the struts pair up along each axis, so each carries half (docs/hexapod.md)"),
+    "base_mass_kg": (6.0, "one strut's share (half, as the payload's) of a 12 kg base plate with the "
+                     "vibration generator's armature"),
     "base_suspension_hz": (1.5, "hanging-rope suspension of the base plate (microgravity "
                            "simulation): a pendulum mode far below the band of interest"),
     "spring_stiffness_N_per_m": (1.35e5, "the special-shaped metal spring; with the payload it "

@@ -268,10 +268,12 @@ def test_every_numeric_key_at_its_extremes(tmp_path, capsys, section, key):
         elif section == "plant":
             text = f'name = "t"\n[plant]\nexample = "strut"\n{key} = {_toml(v)}\n'
         else:
-            text = f'name = "t"\n[plant]\nexample = "strut"\n[{section}]\n{key} = {_toml(v)}\n'
+            plant = "hexapod" if section == "hexapod" else "strut"
+            text = f'name = "t"\n[plant]\nexample = "{plant}"\n[{section}]\n{key} = {_toml(v)}\n'
         p = _write(tmp_path, text)
         code, _, err = run_here(capsys, "design", p)
-        assert code in (0, 2), (full, v, err)
+        # a platform's design exits 1 when its coupled check fails (docs/hexapod.md)
+        assert code in ((0, 1, 2) if section == "hexapod" else (0, 2)), (full, v, err)
         if code == 2:
             assert len(err.strip().splitlines()) == 1 and str(p) in err and full in err, (v, err)
 

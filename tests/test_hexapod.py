@@ -163,20 +163,38 @@ def test_modal_design_decouples_the_identical_struts_exactly(nominal):
     assert multi.coupled_radius(wrong, thetas) > 1.01
 
 
-def test_a_coupling_that_breaks_the_struts_own_designs_is_caught_at_design_time():
-    """At twice the payload's coupling the struts' own designs diverge on the coupled platform
-    (the residual above the open loop's); the design-time check says so, generate refuses, and
-    the modal design of the same platform holds."""
-    each = multi.build(platform_cfg(coupling_scale=2.0, design_on="each"))
-    rows, ok = multi.check(each)
-    assert not ok
-    sc = sim.shortened(prun.scenario(each, "case1"), 4.0)
-    r = prun.run(each, sc, regulator=proof.compiled(each)())
-    assert r.metrics["min_strut_suppression_db"] < 0
-    modal = multi.build(platform_cfg(coupling_scale=2.0))
-    assert multi.check(modal)[1]
-    weak = multi.build(platform_cfg(coupling_scale=0.5, design_on="each"))
-    assert multi.check(weak)[1]
+def test_a_coupling_that_breaks_the_struts_own_designs_is_caught_at_design_time(figure_source):
+    """benchmarks/bench_hexapod.py grows the coupling with the struts' own designs and runs case
+    one on the coupled platform: every coupling at which the simulation fails (below 20 dB, or
+    the supervisor acting) fails the design-time check, the check fails at a smaller coupling
+    than the simulation does, and at twice the payload's coupling the loop diverges."""
+    sweep = figure_source("hexapod")[1]["sweep"]
+    failed = [r for r in sweep if r["min_strut_suppression_db"] < 20 or r["status"]]
+    assert failed and all(not r["check_stable"] for r in failed)
+    first_check = min(r["coupling_scale"] for r in sweep if not r["check_stable"])
+    assert first_check < min(r["coupling_scale"] for r in failed)
+    assert [r for r in sweep if r["coupling_scale"] == 2.0][0]["min_strut_suppression_db"] < 0
+    # the same, at design time alone: the modal design of that platform holds
+    assert not multi.check(multi.build(platform_cfg(coupling_scale=2.0, design_on="each")))[1]
+    assert multi.check(multi.build(platform_cfg(coupling_scale=2.0)))[1]
+    assert multi.check(multi.build(platform_cfg(coupling_scale=0.5, design_on="each")))[1]
+
+
+def test_acceptance_on_the_coupled_platform(figure_source):
+    """The built-in platform: case one's tones through the base in all six DOF, each strut and
+    each payload DOF at least 20 dB down; case two's response within 0.1 s of the single strut's;
+    struts spread by +/-5 %: stable and within 3 dB; six channels on Cortex-M4F at 168 MHz within
+    20 % of the 2 kHz period, bit-exact there and on the double-precision Cortex-M7."""
+    doc = figure_source("hexapod")[1]
+    for case in ("case1", "case2"):
+        assert doc["nominal"][case]["min_strut_suppression_db"] >= 20
+        assert doc["nominal"][case]["min_dof_suppression_db"] >= 20
+        assert doc["nominal"][case]["status"] == 0
+    assert doc["case2_response_difference_s"] <= 0.1
+    assert doc["spread"]["coupled_stable"] and doc["spread"]["worst_loss_db"] <= 3.0
+    size = {r["target"]: r for r in doc["size"]}
+    assert size["cortex-m4f"]["period_fraction"] <= 0.20 and size["cortex-m4f"]["clock_hz"] == 168e6
+    assert size["cortex-m4f"]["bit_exact"] and size["cortex-m7d"]["bit_exact"]
 
 
 def test_generate_refuses_a_platform_the_check_fails(tmp_path, capsys):
@@ -242,10 +260,14 @@ def test_cli_platform_commands(tmp_path, capsys):
     out = tmp_path / "gen"
     assert main(["generate", "hexapod", "-o", str(out)]) == 0
     capsys.readouterr()
-    assert main(["report", "hexapod", "-o", str(tmp_path / "rep")]) == 2
+    assert main(["robustness", "hexapod"]) == 2
     err = capsys.readouterr().err
     assert "takes a single-channel design" in err and "Traceback" not in err
-    assert not (tmp_path / "rep").exists()
+    assert main(["report", "hexapod", "-o", str(tmp_path / "rep"), "--segment-seconds", "1"]) == 0
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| 6 |" in md and "| rz |" in md and "UNSTABLE" not in md
+    assert {p.name for p in (tmp_path / "rep").glob("*.png")} == {"case1_struts.png", "case1_payload.png",
+                                                                "case2_struts.png", "case2_payload.png"}
 
 
 # -- bad platforms --------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ def is_platform(d):
 
 def unsupported(command):
     raise YkgenError(f"ykgen {command} takes a single-channel design, not a platform: run it on one strut "
-                     f"(ykgen {command} strut); design, generate, verify, simulate and size take the platform")
+                     f"(ykgen {command} strut); design, generate, verify, simulate, size and report take the platform")
 
 
 def summary(pd):

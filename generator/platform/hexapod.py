@@ -177,7 +177,9 @@ def _check_body(inertia, what):
     if np.max(np.abs(I - I.T)) > 1e-9 * np.max(np.abs(I)):
         raise YkgenError(f"the {what}'s inertia matrix must be symmetric", key=key)
     lam = np.linalg.eigvalsh(0.5 * (I + I.T))
-    if lam[0] <= 0:
+    if lam[2] > 1e6:
+        raise YkgenError(f"the {what}'s inertia must be at most 1e6 kg m^2, got {lam[2]:.3g}", key=key)
+    if lam[0] <= 1e-12 * max(lam[2], 1e-300) or lam[0] < 1e-12:
         raise YkgenError(f"the {what}'s inertia matrix must be positive definite (its eigenvalues are "
                          f"{', '.join(f'{x:.3g}' for x in lam)} kg m^2)", key=key)
     if lam[2] > lam[0] + lam[1] + 1e-9 * lam[2]:
@@ -325,6 +327,9 @@ def assemble(base, top, com, Mp, Mb, struts, dt=None):
     lam = np.linalg.eigvals(Am)
     modes = sorted(float(abs(x) / (2 * np.pi)) for x in lam if x.imag > 0)
     notes = {"mechanical_modes_hz": modes, "strut_mass_kg": [float(x) for x in np.diag(Ms)]}
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+        raise YkgenError("the platform's model is not finite: its masses, inertias or geometry are out of any "
+                         "physical range", key="hexapod")
     Mbs = np.linalg.inv(Jb).T @ Mb @ np.linalg.inv(Jb)
     return Hexapod(Ad, Bd[:, :6], Bd[:, 6:], C, Ca_full, dt, Jp, struts, Ms, Mbs, notes)
 
