@@ -38,7 +38,10 @@ def runs(pd, names=("case1", "case2"), seconds=None):
         sc = prun.scenario(pd, n)
         if seconds and n in seconds:
             sc = sim.shortened(sc, seconds[n])
-        out[n] = prun.run(pd, sc, regulator=make()).metrics
+        r = prun.run(pd, sc, regulator=make())
+        out[n] = r.metrics
+        # the coupled loop frozen at the theta the adaptation reached by the run's end
+        out[n]["reached_theta_radius"] = multi.coupled_radius(pd, [r.theta[j, -1] for j in range(6)])
     return out
 
 
@@ -52,6 +55,7 @@ def single_strut_case2():
 
 def summary(m):
     return {"min_strut_suppression_db": m["min_strut_suppression_db"],
+            "reached_theta_radius": m["reached_theta_radius"],
             "min_dof_suppression_db": m["min_dof_suppression_db"],
             "status": m["status"],
             "response_s": [[seg["response_time_s"] for seg in s["segments"]] for s in m["struts"]]}
@@ -75,12 +79,13 @@ def main(argv=None):
     doc["single_strut_case2_response_s"] = strut
     doc["case2_response_difference_s"] = float(np.max(np.abs(resp - np.array(strut)[None, :])))
     print(f"built-in hexapod (design_on = modal, coupling index {pd.platform.coupling():.4f}):")
-    print("| scenario | worst strut: min tone suppression | worst payload DOF | supervisor status |")
-    print("|---|---|---|---|")
+    print("| scenario | worst strut: min tone suppression | worst payload DOF | supervisor status | "
+          "frozen at the theta reached |")
+    print("|---|---|---|---|---|")
     for k, v in doc["nominal"].items():
         if isinstance(v, dict) and k.startswith("case"):
             print(f"| {k} | {v['min_strut_suppression_db']:.1f} dB | {v['min_dof_suppression_db']:.1f} dB | "
-                  f"{v['status']:#x} |")
+                  f"{v['status']:#x} | {v['reached_theta_radius']:.5f} |")
     for k in ("strut-fails", "strut-saturates"):
         v = doc["nominal"][k]
         print(f"{k} ({prun.STRUT_FAULTS[k][0]}): worst strut {v['min_strut_suppression_db']:.1f} dB, worst payload "
@@ -111,6 +116,7 @@ def main(argv=None):
         m = ms["case1"]
         sweep.append({"coupling_scale": k, "coupling_index": p.platform.coupling(), "check_stable": ok,
                       "max_frozen_radius": max(r for _, r in rows),
+                      "reached_theta_radius": m["reached_theta_radius"],
                       "min_strut_suppression_db": m["min_strut_suppression_db"], "status": m["status"]})
         if k == FAIL_KAPPA:
             f = ms["strut-fails"]
@@ -126,12 +132,12 @@ def main(argv=None):
         print(f"\nthe struts' own designs (design_on = \"each\") as the coupling grows; case one's first "
               f"{SWEEP_SECONDS:g} s on the coupled platform:")
         print("| coupling_scale | coupling index | design-time check (largest frozen pole) | worst strut | "
-              "supervisor status |")
-        print("|---|---|---|---|---|")
+              "supervisor status | frozen at the theta reached |")
+        print("|---|---|---|---|---|---|")
         for r in sweep:
             print(f"| {r['coupling_scale']:g} | {r['coupling_index']:.4f} | "
                   f"{'stable' if r['check_stable'] else 'UNSTABLE'} ({r['max_frozen_radius']:.5f}) | "
-                  f"{r['min_strut_suppression_db']:.1f} dB | {r['status']:#x} |")
+                  f"{r['min_strut_suppression_db']:.1f} dB | {r['status']:#x} | {r['reached_theta_radius']:.5f} |")
     sizes = [sizing.size_platform(pd, t, 168e6, seconds=0.25) for t in a.targets]
     for s in sizes:
         s["period_percent"] = 100 * s["period_fraction"]

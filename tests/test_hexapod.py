@@ -174,6 +174,9 @@ def test_a_coupling_that_breaks_the_struts_own_designs_is_caught_at_design_time(
     first_check = min(r["coupling_scale"] for r in sweep if not r["check_stable"])
     assert first_check < min(r["coupling_scale"] for r in failed)
     assert [r for r in sweep if r["coupling_scale"] == 2.0][0]["min_strut_suppression_db"] < 0
+    # frozen at the theta each run reached: stable exactly where the run held
+    for r in sweep:
+        assert (r["reached_theta_radius"] < 1) == (r not in failed), r
     # the same, at design time alone: the modal design of that platform holds
     assert not multi.check(multi.build(platform_cfg(coupling_scale=2.0, design_on="each")))[1]
     assert multi.check(multi.build(platform_cfg(coupling_scale=2.0)))[1]
@@ -190,6 +193,7 @@ def test_acceptance_on_the_coupled_platform(figure_source):
         assert doc["nominal"][case]["min_strut_suppression_db"] >= 20
         assert doc["nominal"][case]["min_dof_suppression_db"] >= 20
         assert doc["nominal"][case]["status"] == 0
+        assert doc["nominal"][case]["reached_theta_radius"] < 1
     assert doc["case2_response_difference_s"] <= 0.1
     assert doc["spread"]["coupled_stable"] and doc["spread"]["worst_loss_db"] <= 3.0
     size = {r["target"]: r for r in doc["size"]}
