@@ -260,6 +260,38 @@ def test_platform_unit_bit_exact_and_a_changed_mix_is_caught(nominal, tmp_path):
     assert not res["ok"] and "differs" in res["mismatch"]
 
 
+STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Werror",
+          "-ffp-contract=off", "-O2"]
+
+
+@pytest.mark.parametrize("design_on", ["modal", "each"])
+def test_platform_unit_compiles_strictly_and_exports_only_its_names(tmp_path, design_on):
+    import re
+    import subprocess
+    pd = multi.build(platform_cfg(design_on=design_on, coupling_scale=0.0 if design_on == "each" else 1.0,
+                                  strut_spread=0.05))
+    out = tmp_path / "gen"
+    codegen.generate(pd, out)
+    units = pd.unit_names()
+    assert len(units) == 6 if design_on == "each" else len(units) == 2   # spread struts: one unit each
+    main = tmp_path / "main.c"
+    main.write_text('#include "hexapod.h"\nstatic hexapod_t reg;\nint main(void)\n{\n'
+                    '    float u[6], y[6] = {0.01f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};\n'
+                    '    hexapod_init(&reg);\n    hexapod_output(&reg, u);\n    hexapod_update(&reg, y);\n'
+                    '    return (int)hexapod_status(&reg);\n}\n')
+    objs = []
+    for src in [main] + [out / f"{u}.c" for u in ["hexapod"] + units]:
+        obj = tmp_path / (src.stem + ".o")
+        subprocess.run(["gcc", *STRICT, "-I", str(out), "-c", str(src), "-o", str(obj)], check=True)
+        objs.append(obj)
+    subprocess.run(["gcc", *map(str, objs), "-o", str(tmp_path / "fw")], check=True)
+    assert subprocess.run([str(tmp_path / "fw")]).returncode == 0
+    for obj in objs[1:]:
+        syms = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout
+        exported = [x.split()[-1] for x in syms.splitlines() if re.match(r"^\S*\s+[A-TV-Z]\s", x)]
+        assert exported and all(x.startswith("hexapod_") for x in exported), exported
+
+
 def test_cli_platform_commands(tmp_path, capsys):
     out = tmp_path / "gen"
     assert main(["generate", "hexapod", "-o", str(out)]) == 0
