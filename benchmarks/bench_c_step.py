@@ -7,8 +7,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ykgen import design as D, emit
-from ykgen.plant import random_stable
+from ykgen.design import assembly as D
+from ykgen.codegen import emit
+from ykgen.design.plant import random_stable
 
 HARNESS = r"""
 #define _POSIX_C_SOURCE 199309L

@@ -24,7 +24,8 @@ import time
 import tomllib
 from concurrent.futures import ProcessPoolExecutor
 
-from ykgen import design as D, spec
+from ykgen.design import assembly as D
+from ykgen.analysis import spec
 
 ONE = [[50.0], [62.0], [75.0], [88.0], [95.0]]
 TWO = [[50.0, 70.0], [60.0, 80.0], [75.0, 95.0], [55.0, 60.0]]
@@ -44,14 +45,14 @@ def _run(args):
     name, overrides, segments, segment_s, precision, fs, ds, engine, true_plant = args
     d = D.load_design(name, overrides)
     if true_plant:
-        from ykgen import simulate
+        from ykgen.analysis import simulate
         d = simulate.on_plant(d, D.load_design(true_plant).plant)
     make = None
     if engine == "c":
         # one compiled regulator per worker process and design: the C gives the reference's bits
         key = (name, repr(sorted(overrides.items())), precision)   # the regulator, whatever the true plant
         if key not in _ENGINES:
-            from ykgen.verify import compiled
+            from ykgen.codegen.verify import compiled
             _ENGINES[key] = compiled(d, precision)
         make = _ENGINES[key]
     segs, stab = spec.run(d, segments, segment_s, precision, fs, ds, make_regulator=make)

@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 from ykgen import config as cfgmod
-from ykgen import design as D
-from ykgen import simulate as sim
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as sim
 from ykgen.platform import multi, proof, run as prun, sizing
 
 KAPPAS = (0.5, 0.6, 1.0, 1.5, 2.0)
@@ -48,7 +48,7 @@ def runs(pd, names=("case1", "case2"), seconds=None):
 def single_strut_case2():
     """The single strut's case two with the same regulator settings: its response per segment."""
     d = D.load_design("strut")
-    from ykgen.verify import compiled
+    from ykgen.codegen.verify import compiled
     r = sim.run(d, sim.scenario(d, "case2"), regulator=compiled(d)())
     return [s["response_time_s"] for s in r.metrics["segments"]]
 

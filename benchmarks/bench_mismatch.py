@@ -15,9 +15,10 @@ import argparse
 import json
 import time
 
-from ykgen import design as D, simulate as S
-from ykgen.mismatch import mismatched, worst_window_db
-from ykgen.verify import compiled
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as S
+from ykgen.analysis.mismatch import mismatched, worst_window_db
+from ykgen.codegen.verify import compiled
 
 FREQUENCY, DAMPING, GAIN, DELAY = (0.95, 1.05), (0.5, 2.0), (0.7, 1.4), (1,)
 

@@ -1,5 +1,5 @@
 """How long `ykgen design` and `ykgen generate` take as the plant's order grows, on random
-stable lightly damped plants (ykgen.plant.random_stable), run as a user runs them: one command
+stable lightly damped plants (ykgen.design.plant.random_stable), run as a user runs them: one command
 each, a fresh process (its imports included), whatever threading the BLAS has. With --busy,
 as many CPU-bound processes as the machine has cores run alongside. Prints one row per
 order; asserts nothing.
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ykgen.plant import MAX_ORDER, random_stable
+from ykgen.design.plant import MAX_ORDER, random_stable
 
 
 def _spin(stop):

@@ -1,4 +1,4 @@
-"""The random-plant family (ykgen.plant.random_family, docs/plant.md): for each plant, given
+"""The random-plant family (ykgen.design.plant.random_family, docs/plant.md): for each plant, given
 as a transfer function and as a badly scaled state space, design (its tones as the design
 tones), generate, verify bit for bit (two random sequences), and simulate its tones with
 sensor noise in closed loop. Prints one line a plant and form, then the totals; asserts
@@ -28,9 +28,11 @@ ATTENUATION_DB = 20.0
 def trial(seed, form):
     """One plant in one form: a dict with the stage reached ('design', 'generate', 'verify',
     'simulate' or 'ok'), the refusal's message if any, and the figures."""
-    from ykgen import design as D, emit, simulate as S, verify as V
+    from ykgen.design import assembly as D
+    from ykgen.codegen import emit, verify as V
+    from ykgen.analysis import simulate as S
     from ykgen.errors import YkgenError
-    from ykgen.plant import random_family
+    from ykgen.design.plant import random_family
     tf, ss, tones, fs = random_family(seed)
     model = tf if form == "tf" else ss
     n = ss.n

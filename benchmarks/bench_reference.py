@@ -7,9 +7,10 @@ import time
 
 import numpy as np
 
-from ykgen import design as D, simulate as S
-from ykgen.batch import BatchRegulator
-from ykgen.reference import Regulator
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as S
+from ykgen.codegen.batch import BatchRegulator
+from ykgen.codegen.reference import Regulator
 
 BATCH_RUNS = (1, 8, 32, 128)
 

@@ -12,7 +12,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from ykgen import design as D
+from ykgen.design import assembly as D
 from ykgen.cli import main as ykgen
 
 

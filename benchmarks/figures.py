@@ -58,7 +58,9 @@ def _hinf(name):
     """The report's H-infinity section alone: gamma and case one's attenuation with the paper's
     H-infinity controller, beside the adaptive regulator's."""
     import warnings
-    from ykgen import design as D, report as R, simulate as S, verify as V
+    from ykgen.design import assembly as D
+    from ykgen.analysis import report as R, simulate as S
+    from ykgen.codegen import verify as V
     d = D.load_design(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -85,7 +87,8 @@ def _modes(name):
     """The secondary path's poles and zeros as natural frequency (Hz) and damping, one a line
     (the numbers a page quotes about the plant)."""
     import numpy as np
-    from ykgen import design as D, report as R
+    from ykgen.design import assembly as D
+    from ykgen.analysis import report as R
     d = D.load_design(name)
     lines = []
     for kind, roots in (("pole", d.G.poles()), ("zero", R._zeros(d.G))):
@@ -106,7 +109,7 @@ STATED = {"uncertainty.frequency_scale": [0.95, 1.05], "uncertainty.damping_scal
 
 def _uncertainty(name):
     """`ykgen design`'s stated-uncertainty lines for the example with STATED added."""
-    from ykgen import design as D, uncertainty as U
+    from ykgen.design import assembly as D, uncertainty as U
     d = D.load_design(name, STATED)
     res = U.check(d)
     return U.summary(d, res), res

@@ -46,7 +46,7 @@ def _positive(value, option, integer=False, at_most=None, zero_ok=False):
 
 
 def cmd_examples(args):
-    from .design import EXAMPLES, example_text
+    from .design.assembly import EXAMPLES, example_text
     if args.name:
         sys.stdout.write(example_text(args.name))
         return 0
@@ -64,10 +64,10 @@ def _overrides(args):
 
 
 def cmd_design(args):
-    from .design import load_design
-    from .report_text import design_summary
-    from .design import coefficients
-    from . import uncertainty
+    from .design.assembly import load_design
+    from .analysis.report_text import design_summary
+    from .design.assembly import coefficients
+    from .design import uncertainty
     d = load_design(args.design, _overrides(args))
     if _platform(d):
         return _platform(d).design(args, d)
@@ -81,8 +81,8 @@ def cmd_design(args):
 
 
 def cmd_simulate(args):
-    from .design import load_design
-    from . import simulate as sim
+    from .design.assembly import load_design
+    from .analysis import simulate as sim
     _check_json(args.json, "simulate")
     d = load_design(args.design, _overrides(args))
     if _platform(d):
@@ -94,7 +94,7 @@ def cmd_simulate(args):
     scenarios = [sim.scenario(d, n) for n in names]  # all checked before any runs
     make = None
     if args.engine == "c":
-        from .verify import compiled
+        from .codegen.verify import compiled
         make = compiled(d)
     results = []
     for sc in scenarios:
@@ -110,9 +110,9 @@ def cmd_simulate(args):
 
 
 def cmd_robustness(args):
-    from .design import load_design
-    from . import mismatch
-    from .verify import compiled
+    from .design.assembly import load_design
+    from .analysis import mismatch
+    from .codegen.verify import compiled
     _check_json(args.json, "robustness")
     if args.plot:
         from .outputs import check_new_or_own
@@ -176,11 +176,11 @@ def _design_overrides(args):
 
 
 def cmd_generate(args):
-    from .design import load_design
-    from . import emit
+    from .design.assembly import load_design
+    from .codegen import emit
     from .outputs import check_dir
     check_dir(Path(args.output), "generate", "the generated code")  # before any work
-    from . import uncertainty
+    from .design import uncertainty
     d = load_design(args.design, _design_overrides(args))
     if _platform(d):
         return _platform(d).generate(args, d)
@@ -195,16 +195,16 @@ def cmd_generate(args):
 
 
 def cmd_verify(args):
-    from .design import load_design
-    from . import emit
-    from . import verify as ver
-    from . import simulate as sim
+    from .design.assembly import load_design
+    from .codegen import emit
+    from .codegen import verify as ver
+    from .analysis import simulate as sim
     _check_json(args.json, "verify")
     _positive(args.random, "--random", at_most=ver.MAX_RANDOM_RUNS, zero_ok=True)
     _positive(args.random_samples, "--random-samples", at_most=ver.MAX_RANDOM_SAMPLES)
     matrix_wanted = bool(args.matrix or args.cc or args.cflags)
     if matrix_wanted:
-        from .matrix import compilers
+        from .codegen.matrix import compilers
         found = compilers()
         for c in args.cc or []:
             if c not in found:
@@ -294,7 +294,7 @@ def cmd_verify(args):
 def _verify_matrix(args, d, directory, prec, scen, doc):
     """The compiler and flag matrix on the inputs of the usual proof; True when all identical."""
     import tempfile
-    from . import matrix
+    from .codegen import matrix
     seqs = matrix.record(d, prec, _dims_of(directory, d.name), scen, args.random, args.random_samples)
     with tempfile.TemporaryDirectory(prefix="ykgen-matrix-") as wd:
         rows = matrix.run_matrix(d, directory, prec, seqs, args.cc, args.cflags, wd)
@@ -308,14 +308,14 @@ def _verify_matrix(args, d, directory, prec, scen, doc):
 
 
 def _dims_of(directory, name):
-    from .verify import _dims
+    from .codegen.verify import _dims
     return _dims((Path(directory) / f"{name}.h").read_text(), name.upper())
 
 
 def cmd_size(args):
-    from .design import load_design
-    from . import sizing
-    from .targets import PROFILES
+    from .design.assembly import load_design
+    from .targets import sizing
+    from .targets.profiles import PROFILES
     if args.list_targets:
         w = max(map(len, PROFILES))
         for k, p in PROFILES.items():
@@ -323,7 +323,7 @@ def cmd_size(args):
         return 0
     _check_json(args.json, "size")
     targets = args.target or ["cortex-m4f"]
-    from .targets import profile
+    from .targets.profiles import profile
     for t in targets:
         profile(t)  # unknown names fail before any work
     _positive(args.clock_hz, "--clock-hz", at_most=1e11)
@@ -375,8 +375,8 @@ def cmd_size(args):
 
 
 def cmd_report(args):
-    from .design import load_design
-    from . import report
+    from .design.assembly import load_design
+    from .analysis import report
     from .outputs import check_dir
     if args.segment_seconds is not None:
         _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
@@ -395,8 +395,8 @@ def cmd_report(args):
 
 
 def cmd_pil(args):
-    from .design import load_design
-    from . import pil
+    from .design.assembly import load_design
+    from .targets import pil
     _check_json(args.json, "pil")
     if args.seconds is not None:
         _positive(args.seconds, "--seconds", at_most=3600.0)
@@ -440,7 +440,7 @@ def _command(sub, name, func, text):
 
 def build_parser():
     from . import __version__
-    from .targets import PROFILES
+    from .targets.profiles import PROFILES
     p = argparse.ArgumentParser(prog="ykgen", description="Adaptive Youla-Kucera vibration regulators: design "
                                 "in Python, fixed-size C99 out, proven bit for bit against the reference.")
     p.add_argument("--version", action="version", version=f"ykgen {__version__}")

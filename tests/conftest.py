@@ -13,7 +13,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from ykgen import design as D  # noqa: E402
+from ykgen.design import assembly as D  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -9,10 +9,11 @@ import functools
 import numpy as np
 import pytest
 
-from ykgen import batch as B, design as D
-from ykgen.reference import STATUS_INVALID_INPUT, STATUS_SATURATED, Regulator, seq_dot
-from ykgen.rls import bierman_update
-from ykgen.verify import random_sequence
+from ykgen.codegen import batch as B
+from ykgen.design import assembly as D
+from ykgen.codegen.reference import STATUS_INVALID_INPUT, STATUS_SATURATED, Regulator, seq_dot
+from ykgen.design.rls import bierman_update
+from ykgen.codegen.verify import random_sequence
 
 FREEZE, RESUME, CLEAR = 1, 2, 3     # 1 and 2 as in verify's random_sequence; 3: clear_status
 FLOAT_KEYS = ("u", "theta", "D", "U", "xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "p_r", "r", "yq", "vf_s",

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ykgen import design as D, youla
+from ykgen.design import assembly as D, youla
 
 
 def test_lqr_gain_matches_independent_riccati(strut):
@@ -47,7 +47,7 @@ def test_closed_loop_and_observer_stable(strut, gipsa):
 def test_prescribed_degree_of_stability(strut):
     # Every pole of A + B F and of A - L C inside |z| = exp(-T/tau); the plain design leaves the
     # strut's 1.27 Hz rope pendulum at its open-loop |z| (tau about 3 s), so this can fail.
-    from ykgen import design as D
+    from ykgen.design import assembly as D
     c = strut.central
     tau_r = strut.config["central"]["regulator_time_constant_s"]
     tau_o = strut.config["central"]["observer_time_constant_s"]
@@ -68,7 +68,7 @@ def test_t22_is_zero_and_t12_is_order_n(strut, gipsa):
         assert np.max(np.abs(T22)) < 1e-9 * max(1.0, np.max(np.abs(T21)))
         assert np.max(np.abs(T21)) > 0.1  # the test above is not vacuous
         # The step's T12 is (A + B F_x, B, Ce): the same as the full interconnection's.
-        from ykgen.plant import StateSpace
+        from ykgen.design.plant import StateSpace
         t12 = StateSpace(d.A_cl, d.G.B, d.G.C, d.G.dt).freqresp(f)
         np.testing.assert_allclose(t12, T12, rtol=1e-7, atol=1e-12)
 
@@ -85,7 +85,7 @@ def test_riccati_gains_are_python_controls_to_the_bit(spec):
     method="scipy" (the design's coefficients, and their hash, must not move): compared as
     bits on the design's own augmented plant, and on a random one."""
     import control
-    from ykgen import central as C
+    from ykgen.design import central as C
     d = D.load_design(spec)
     c = d.central
     rng = np.random.default_rng(7)

@@ -231,7 +231,7 @@ def test_every_schema_key_is_documented():
 
 
 def test_api_overrides_are_validated():
-    from ykgen import design as D
+    from ykgen.design import assembly as D
     from ykgen.errors import YkgenError
     with pytest.raises(YkgenError, match="youla.n_q"):
         D.load_design("strut", {"youla.n_q": 0})
@@ -284,7 +284,8 @@ MODEL_NUMBERS = ["dt", "num", "den"]
 
 
 def test_scenario_fault_and_model_numbers_at_their_extremes(tmp_path):
-    from ykgen import design as D, simulate as S
+    from ykgen.design import assembly as D
+    from ykgen.analysis import simulate as S
     from ykgen.errors import YkgenError
     cases = []
     for k in SCENARIO_NUMBERS:
@@ -341,7 +342,7 @@ def test_bad_options(tmp_path, capsys, monkeypatch, args, frag):
 
 
 def test_an_order_above_the_bound_is_refused(tmp_path, capsys):
-    from ykgen.plant import MAX_ORDER, random_stable
+    from ykgen.design.plant import MAX_ORDER, random_stable
     g = random_stable(300, seed=1)
     _npz(tmp_path, "big.npz", A=g.A, B=g.B.reshape(-1, 1), C=g.C.reshape(1, -1), D=0.0, dt=g.dt)
     p = _write(tmp_path, BASE.format(plant='[plant.secondary]\nfile = "big.npz"', extra=""))

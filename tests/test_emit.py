@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from ykgen import design as D, emit, verify as V
+from ykgen.design import assembly as D
+from ykgen.codegen import emit, verify as V
 from ykgen.errors import YkgenError
-from ykgen.plant import random_stable
+from ykgen.design.plant import random_stable
 
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion", "-Wdouble-promotion",
           "-Wshadow", "-Werror", "-ffp-contract=off", "-O2"]
@@ -276,10 +277,10 @@ def test_literals_round_trip():
 
 def test_runtime_kernels_against_the_reference(tmp_path):
     """ykrt.h on its own: U-D update and dot product, compiled through cffi, bit for bit
-    against generator/rls.py and generator/reference.py on random data."""
+    against generator/design/rls.py and generator/codegen/reference.py on random data."""
     import cffi
-    from ykgen.rls import bierman_update
-    from ykgen.reference import seq_dot
+    from ykgen.design.rls import bierman_update
+    from ykgen.codegen.reference import seq_dot
     rt = Path(__file__).resolve().parents[1] / "c_runtime"
     ffi = cffi.FFI()
     ffi.cdef("float dot(int n, const float *a, const float *x);"

@@ -3,8 +3,10 @@ bit, and the recovery after each fault measured against the fault-free twin run.
 import numpy as np
 import pytest
 
-from ykgen import design as D, emit, simulate as S, verify as V
-from ykgen.reference import (Regulator, STATUS_INVALID_INPUT, STATUS_SATURATED)
+from ykgen.design import assembly as D
+from ykgen.codegen import emit, verify as V
+from ykgen.analysis import simulate as S
+from ykgen.codegen.reference import Regulator, STATUS_INVALID_INPUT, STATUS_SATURATED
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ykgen import config as cfgmod
-from ykgen import design as D
-from ykgen import plant as plantmod
-from ykgen import youla
+from ykgen.design import assembly as D
+from ykgen.design import plant as plantmod
+from ykgen.design import youla
 from ykgen.cli import main
 from ykgen.platform import codegen, hexapod, multi, proof
 from ykgen.platform import run as prun
-from ykgen import simulate as sim
-from ykgen.verify import compiled
+from ykgen.analysis import simulate as sim
+from ykgen.codegen.verify import compiled
 
 
 def platform_cfg(**hexapod_keys):

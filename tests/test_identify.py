@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from ykgen import design as D, simulate as S
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as S
 from ykgen.cli import main
 from ykgen.identification import experiment as X, identify as I, output, records, validate
-from ykgen.plant import random_stable
+from ykgen.design.plant import random_stable
 
 FS = 2000.0
 F = np.linspace(5.0, 900.0, 400)
@@ -450,7 +451,7 @@ def test_like_keeps_the_plant_units(tmp_path):
     out = tmp_path / "ident.toml"
     assert main(["identify", str(rec), "-o", str(out), "--like", str(like), "--max-order", "12"]) == 0
     d = D.load_design(str(out))
-    from ykgen.emit import units
+    from ykgen.codegen.emit import units
     assert units(d) == {"u": "N", "y": "um"} and d.tones_hz == [35.0, 70.0]
 
 

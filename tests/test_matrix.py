@@ -6,7 +6,8 @@ import subprocess
 
 import pytest
 
-from ykgen import design as D, emit, matrix
+from ykgen.design import assembly as D
+from ykgen.codegen import emit, matrix
 
 SHORT = {"name": "mx", "scenarios.q.segments": [[35.0, 70.0]], "scenarios.q.duration_s": 0.5}
 

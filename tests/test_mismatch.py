@@ -1,7 +1,8 @@
 """ykgen robustness: the map of where the loop holds on a true plant that differs from the
 design model, checked row by row against an independent assembly of the loop."""
 import numpy as np
-from ykgen import design as D, mismatch, simulate as S
+from ykgen.design import assembly as D
+from ykgen.analysis import mismatch, simulate as S
 from ykgen.cli import main
 
 

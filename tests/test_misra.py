@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from ykgen import design as D, emit
+from ykgen.design import assembly as D
+from ykgen.codegen import emit
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "misra.md"
 

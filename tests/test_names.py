@@ -8,7 +8,9 @@ import sys
 import control
 import pytest
 
-from ykgen import config, design as D, emit
+from ykgen import config
+from ykgen.design import assembly as D
+from ykgen.codegen import emit
 from ykgen.cli import main
 from ykgen.errors import YkgenError
 

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from ykgen import design as D, emit, outputs
+from ykgen.design import assembly as D
+from ykgen.codegen import emit
+from ykgen import outputs
 from ykgen.cli import main
 from ykgen.errors import YkgenError
 

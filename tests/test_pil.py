@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from elftools.elf.elffile import ELFFile
 
-from ykgen import emit, pil
-from ykgen import simulate as sim
+from ykgen.codegen import emit
+from ykgen.targets import pil
+from ykgen.analysis import simulate as sim
 from ykgen.errors import YkgenError
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "firmware_examples"

@@ -7,7 +7,7 @@ import pytest
 import scipy.io
 import scipy.signal
 
-from ykgen import plant, models, realization
+from ykgen.design import plant, models, realization
 from ykgen.errors import YkgenError
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "gipsa_active_suspension.toml"
@@ -129,7 +129,7 @@ def test_perturbed_plant_shifts_the_modes():
 
 def test_design_from_python_control_objects():
     import control
-    from ykgen import design as D
+    from ykgen.design import assembly as D
     G = control.tf([0.0, 0.5, 0.2], [1.0, -1.6, 0.8], 1e-3)
     d = D.from_model(G, overrides={"youla.tones_hz": [40.0], "youla.n_q": 4})
     f = np.array([10.0, 40.0])
@@ -142,7 +142,7 @@ def test_a_damping_perturbation_is_the_physical_one_on_the_strut():
     rebuilt from its physical parameters with the spring's, rod's and piezo's damping ratios
     scaled, within 2.3 dB (docs/simulation.md) everywhere but around the 1.27 Hz rope
     pendulum, whose damping those parameters do not scale and the rule does."""
-    from ykgen import plant as P
+    from ykgen.design import plant as P
     G = P.strut().secondary
     f = np.geomspace(0.05, 999.0, 800)
     away = (f < 0.5) | (f > 3.0)
@@ -161,7 +161,7 @@ def test_conditioned_keeps_a_modal_form_as_close_as_the_models_own_rounding():
     number near 1e11, so its modal form agrees with it only to about 1e-3, yet no closer than
     one rounding of its own A moves it. The modal form is kept (block diagonal), not the
     balanced fallback, and its response is the model's to that accuracy."""
-    from ykgen.plant import conditioned, random_family, rounding_sensitivity, frequency_response
+    from ykgen.design.plant import conditioned, random_family, rounding_sensitivity, frequency_response
     _, ss, _, fs = random_family(13)
     c = conditioned(ss)
     off = c.A.copy()

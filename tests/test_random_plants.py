@@ -1,4 +1,4 @@
-"""The random-plant family (ykgen.plant.random_family, docs/plant.md): plants ykgen was not
+"""The random-plant family (ykgen.design.plant.random_family, docs/plant.md): plants ykgen was not
 tuned on, in a transfer function's coordinates and in badly scaled ones, must design,
 generate, verify bit for bit and suppress their tones; benchmarks/bench_random_plants.py
 runs 200 of them and prints the rate."""
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ykgen import design as D
+from ykgen.design import assembly as D
 from ykgen.errors import YkgenError
-from ykgen.plant import random_family
+from ykgen.design.plant import random_family
 
 _path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_random_plants.py"
 _spec = importlib.util.spec_from_file_location("bench_random_plants", _path)
@@ -55,7 +55,7 @@ def test_the_design_does_not_depend_on_the_models_coordinates():
     assert model_change < 1e-3
     assert not np.allclose(ss.A, control.ss(tf).A)   # really other coordinates
     assert np.max(np.abs(a.theta_star - b.theta_star)) < 1e2 * model_change * np.max(np.abs(a.theta_star))
-    from ykgen import youla
+    from ykgen.design import youla
     Sa = youla.sensitivity(a.G, a.central, a.basis, a.Fz, a.theta_star, g)
     Sb = youla.sensitivity(b.G, b.central, b.basis, b.Fz, b.theta_star, g)
     assert np.max(np.abs(Sa - Sb)) < 1e2 * model_change
@@ -71,8 +71,8 @@ def test_default_central_loops_hold_five_percent_mode_shifts():
     """The default central loop (control weight 1, input noise 1000: docs/design-file.md) on
     plants it was not tuned on stays stable with every lightly damped mode shifted by -5 % to
     +5 %; with the earlier defaults (2e-3, 1) 1 of these 5 did."""
-    from ykgen import youla
-    from ykgen.plant import perturbed
+    from ykgen.design import youla
+    from ykgen.design.plant import perturbed
     n = 0
     for seed in range(5):
         tf, ss, tones, fs = random_family(seed)

@@ -3,8 +3,9 @@ import struct
 
 import numpy as np
 
-from ykgen import design as D, simulate as S
-from ykgen.reference import Regulator, seq_dot
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as S
+from ykgen.codegen.reference import Regulator, seq_dot
 from conftest import bits
 
 
@@ -118,7 +119,7 @@ def test_invalid_measurements_freeze_the_state(strut):
     0, the status bit and counter are set, the observer coasts (x <- A x + B u_applied, no
     measurement update), the adaptation is paused for the holdoff, and no other state changes;
     valid samples then run on (and stay finite)."""
-    from ykgen.design import linear_matrix
+    from ykgen.design.assembly import linear_matrix
     c = D.coefficients(strut)
     A = linear_matrix(c["observer"])
     ys = np.random.default_rng(8).standard_normal(400) * 0.05
@@ -147,7 +148,7 @@ def test_invalid_measurements_freeze_the_state(strut):
 def test_regularizer_step_is_an_rls_step_on_the_prior_row_and_ignores_the_data(strut):
     """Every regularization_period-th update is one textbook RLS step on (W_i, y_i) of the
     design-time prior, whatever y the sensor gave that sample."""
-    from ykgen.rls import rls_textbook
+    from ykgen.design.rls import rls_textbook
     m = strut.reg_period
     assert m >= 2
     regs = [Regulator(D.coefficients(strut), "float64") for _ in range(2)]
@@ -174,7 +175,7 @@ def test_variable_forgetting_power_and_law(monkeypatch):
     """The strut's variable forgetting: the residual's short-term power follows its recursion
     and each update's 1/lambda its law (an independent oracle: float64 rounded to binary32
     after every operation); lambda_min = lambda reproduces constant forgetting bit for bit."""
-    import ykgen.reference as refmod
+    import ykgen.codegen.reference as refmod
     d = D.load_design("strut")
     assert d.vf is not None and d.forgetting == 0.99
     # the design-time constants from the example file's figures: 5 ms at 2 kHz, sigma 0.002

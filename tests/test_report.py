@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ykgen import design as D, report as R, simulate as S
+from ykgen.design import assembly as D
+from ykgen.analysis import report as R, simulate as S
 
 SEG = 1.5  # seconds a segment: the report's content, not its steady-state figures, is tested
 
@@ -182,7 +183,7 @@ def test_tolerance_table_central_loop_against_python_control(strut_report):
     plant and the LQG controller assembled by python-control (independent of the J-block
     interconnection the report uses)."""
     import control
-    from ykgen.plant import perturbed
+    from ykgen.design.plant import perturbed
 
     d, _, doc = strut_report
     rows = {(r["perturbation"], r["scale"]): r for r in doc["tolerance"]}

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ykgen.rls import bierman_update, rls_textbook
+from ykgen.design.rls import bierman_update, rls_textbook
 
 
 def _ud(n, p0, t=np.float64):

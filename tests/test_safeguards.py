@@ -11,9 +11,10 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from ykgen import design as D, emit, verify as V
-from ykgen import reference as R
-from ykgen.reference import STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET
+from ykgen.design import assembly as D
+from ykgen.codegen import emit, verify as V
+from ykgen.codegen import reference as R
+from ykgen.codegen.reference import STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET
 
 NAME = "sg"
 
@@ -185,10 +186,10 @@ def _compile(design, out, mutation=None):
 
 
 def _mutant_reference(mutation):
-    src = resources.files("ykgen").joinpath("reference.py").read_text()
+    src = resources.files("ykgen.codegen").joinpath("reference.py").read_text()
     assert src.count(mutation[0]) == 1, mutation[0]
-    mod = types.ModuleType("ykgen._mutant_reference")
-    mod.__package__ = "ykgen"
+    mod = types.ModuleType("ykgen.codegen._mutant_reference")
+    mod.__package__ = "ykgen.codegen"
     exec(compile(src.replace(*mutation), "mutant reference", "exec"), mod.__dict__)
     return mod
 

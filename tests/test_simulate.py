@@ -4,7 +4,8 @@ import copy
 import numpy as np
 import pytest
 
-from ykgen import design as D, simulate as S
+from ykgen.design import assembly as D
+from ykgen.analysis import simulate as S
 
 
 def _fake_run(e_on, e_off, tones, fs=2000.0, seg=6.0):
@@ -100,7 +101,7 @@ def test_true_plant_may_differ(strut):
 
 
 def test_filter_ss_equals_state_space_simulation():
-    from ykgen import plant
+    from ykgen.design import plant
     for p in (plant.strut(), plant.gipsa()):
         u = np.random.default_rng(0).standard_normal(3000)
         P = p.primary

@@ -6,8 +6,9 @@ import sys
 
 import pytest
 
-from ykgen import design as D, sizing, targets
-from ykgen.emulate import Emulator
+from ykgen.design import assembly as D
+from ykgen.targets import sizing, profiles as targets
+from ykgen.targets.emulate import Emulator
 from ykgen.errors import YkgenError
 
 ALL = list(targets.PROFILES)

@@ -3,7 +3,8 @@
 import subprocess
 from pathlib import Path
 
-from ykgen import design as D, emit, verify as V
+from ykgen.design import assembly as D
+from ykgen.codegen import emit, verify as V
 
 HERE = Path(__file__).resolve().parent
 
@@ -29,8 +30,8 @@ def test_theta_bound_restarts_adaptation_bit_exactly(tmp_path):
     d = D.load_design("strut", {"name": "tb", "safety.theta_limit": 0.5})
     out = tmp_path / "g"
     emit.generate(d, out)
-    from ykgen import simulate as S
-    from ykgen.reference import Regulator
+    from ykgen.analysis import simulate as S
+    from ykgen.codegen.reference import Regulator
     ffi, lib, dm = V.build(out, d.name)
     ref = Regulator(D.coefficients(d), d.precision)
     rep = V.Report(d.precision)

@@ -6,7 +6,9 @@ import functools
 
 import pytest
 
-from ykgen import design as D, spec, verify as V
+from ykgen.design import assembly as D
+from ykgen.analysis import spec
+from ykgen.codegen import verify as V
 
 UNSEEN = [[[53.0]], [[67.0]], [[81.0]], [[92.0]],
           [[52.0, 73.0]], [[58.0, 91.0]], [[64.0, 70.0]],
@@ -90,7 +92,7 @@ def test_frozen_loop_on_the_design_model_is_the_central_loop_and_q():
     """On the design model T22 = 0, so the frozen loop's poles are those of the interconnection
     and of Q alone, whatever theta: the radius is the larger of the two radii."""
     import numpy as np
-    from ykgen import youla
+    from ykgen.design import youla
 
     d = D.load_design("gipsa")
     A, _, _, _ = youla.interconnection(d.G, d.central)
@@ -121,8 +123,9 @@ def test_frozen_loop_radius_is_the_regulators_growth_rate(monkeypatch, scale):
     the true plant after a kick: the envelope's growth per sample is the radius. Pins the
     sign of the Youla loop's closure, which the design-model test above cannot see."""
     import numpy as np
-    from ykgen import reference as refmod, youla
-    from ykgen.plant import perturbed
+    from ykgen.codegen import reference as refmod
+    from ykgen.design import youla
+    from ykgen.design.plant import perturbed
 
     d = D.load_design("gipsa", {"actuator.saturation": 1e6, "safety.measurement_limit": 1e6,
                                 "precision": "float64", "supervisor.enabled": False})

@@ -7,10 +7,11 @@ import functools
 import numpy as np
 import pytest
 
-from ykgen import design as D, simulate as S, youla
-from ykgen.design import coefficients
-from ykgen.reference import (STATUS_SV_FALLBACK, STATUS_SV_HOLD, STATUS_SV_ROLLBACK, SV_ARMED, Regulator)
-from ykgen.verify import compiled
+from ykgen.design import assembly as D, youla
+from ykgen.analysis import simulate as S
+from ykgen.design.assembly import coefficients
+from ykgen.codegen.reference import STATUS_SV_FALLBACK, STATUS_SV_HOLD, STATUS_SV_ROLLBACK, SV_ARMED, Regulator
+from ykgen.codegen.verify import compiled
 
 pytestmark = pytest.mark.slow
 
@@ -91,7 +92,7 @@ def test_no_action_on_the_nominal_runs(spec, names):
 
 
 def test_no_action_on_the_gipsa_benchmark_sequences():
-    from ykgen import spec
+    from ykgen.analysis import spec
     d = _design("gipsa", tuple(ON.items()))
     make = _compiled("gipsa", tuple(ON.items()))
     regs = []
@@ -200,7 +201,7 @@ def test_the_supervisor_off_is_the_loop_without_it():
 
 def test_the_worst_window_measure():
     """mismatch.worst_window_db: 1 s windows after the first second, the largest RMS ratio."""
-    from ykgen import mismatch
+    from ykgen.analysis import mismatch
     fs = 100.0
     rng = np.random.default_rng(1)
     e_c = rng.standard_normal(500)
@@ -221,7 +222,7 @@ def test_closed_loop_rows_say_where_the_loop_is_worse_than_the_central_one():
     supervisor: with the strut's modes 10 % low the loop holds in closed loop, both runs more
     than 10 dB below the central loop alone's worst window."""
     import dataclasses
-    from ykgen import mismatch
+    from ykgen.analysis import mismatch
     d = _design("strut", tuple(ON.items()))
     rows = [{"mismatch": k, "value": v, "central_radius": 0.0, "frozen_radius": 0.0, "holds": False}
             for k, v, _ in mismatch.mismatches(d)[:2]]

@@ -1,10 +1,10 @@
-"""The model's stated uncertainty ([uncertainty], generator/uncertainty.py): bad ranges are
+"""The model's stated uncertainty ([uncertainty], generator/design/uncertainty.py): bad ranges are
 refused in one line, the check finds an unstable corner and a stable one, its modulus margin
 is the sensitivity's computed another way, and `generate` writes nothing when it is not met."""
 import numpy as np
 import pytest
 
-from ykgen import design as D, uncertainty as U, youla
+from ykgen.design import assembly as D, uncertainty as U, youla
 from ykgen.cli import main
 
 STRUT = '[plant]\nexample = "strut"\n[uncertainty]\n'
@@ -59,8 +59,8 @@ def test_the_modulus_margin_is_one_over_the_youla_sensitivity_on_the_model():
 def test_the_checks_margin_is_the_loops_on_a_perturbed_plant():
     """The check takes the margin from the true plant's T blocks (an LFT with Q); the frozen
     loop's own state space must give the same, on a plant that is not the model."""
-    from ykgen import simulate as S
-    from ykgen.mismatch import mismatched
+    from ykgen.analysis import simulate as S
+    from ykgen.analysis.mismatch import mismatched
     d = D.load_design("strut", {"uncertainty.gain_scale": [1.0, 1.4]})
     row = U.check(d)["rows"][0]
     G = S.true_secondary(d, mismatched(S.scenario(d, "case1"), "gain", 1.4))
@@ -94,7 +94,7 @@ def test_a_real_pole_near_z_minus_one_is_not_a_mode_near_nyquist():
     """A negative real pole's log has the imaginary part pi fs: it is not a lightly damped
     mode, plant.perturbed does not move it, and a frequency range must not be refused for it."""
     import scipy.linalg
-    from ykgen.plant import StateSpace
+    from ykgen.design.plant import StateSpace
     fs, f0, zeta = 2000.0, 100.0, 0.02
     p = np.exp(complex(-zeta * 2 * np.pi * f0, 2 * np.pi * f0 * np.sqrt(1 - zeta ** 2)) / fs)
     A = scipy.linalg.block_diag([[p.real, p.imag], [-p.imag, p.real]], [[-0.9]])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from ykgen import youla
+from ykgen.design import youla
 from ykgen.errors import YkgenError
 
 
@@ -91,7 +91,8 @@ def _kautz_impulse(b, c, n_q, n):
 
 
 def test_kautz_bank_is_the_kautz_basis_and_orthonormal():
-    from ykgen import design as D, reference
+    from ykgen.design import assembly as D
+    from ykgen.codegen import reference
     d = D.load_design("strut", {"youla.basis": "kautz", "youla.n_q": 8, "youla.kautz_frequency_hz": 70.0,
                                 "youla.kautz_damping": 0.3})
     b, c = d.basis.kautz_b, d.basis.kautz_c
@@ -139,7 +140,7 @@ def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
     assert np.allclose(per_update, kappa * sigma ** 2 * R, rtol=1e-9, atol=0)
     # fed to the U-D RLS alone, round after round, the fictitious measurements lead theta from
     # 0 to theta_R: rows and targets are those of the prior's optimum
-    from ykgen.rls import bierman_update
+    from ykgen.design.rls import bierman_update
     t = np.float64
     n = strut.basis.n_q
     U = [[t(1.0) if i == j else t(0.0) for j in range(n)] for i in range(n)]
@@ -160,7 +161,7 @@ def test_regularizer_rows_supply_kappa_sigma2_R_per_update(strut):
 def test_q_state_space_matches_the_basis_frequency_response(kind, n_q, spacing, pole):
     """The block-built state space of Q (for the frozen-loop analysis) against
     Basis.freqresp x F, an independent closed form."""
-    from ykgen import design as D
+    from ykgen.design import assembly as D
 
     d = D.load_design("gipsa")
     if kind == "kautz":

@@ -131,7 +131,7 @@ def _like_text(like):
     """The --like design's text, read and parsed up front."""
     if like is None:
         return None
-    from ..design import EXAMPLES, example_text
+    from ..design.assembly import EXAMPLES, example_text
     if like in EXAMPLES:
         return example_text(like)
     try:
@@ -165,7 +165,7 @@ def _writable_dir(out):
 
 def _check_loads(text, out):
     import tempfile
-    from ..design import load_design
+    from ..design.assembly import load_design
     with tempfile.TemporaryDirectory(prefix="ykgen-identify-") as tmp:
         f = Path(tmp) / Path(out).name
         f.write_text(text)
@@ -177,7 +177,7 @@ def _check_loads(text, out):
 
 def cmd_experiment(args):
     import numpy as np
-    from ..design import load_design
+    from ..design.assembly import load_design
     from ..outputs import atomic_write
     from . import experiment as X
     _check_record_target(args.output_file)
@@ -203,7 +203,7 @@ def cmd_experiment(args):
             f"{d.plant.fs:g} Hz")
     files = []
     if args.emit_c:
-        from ..emit import units
+        from ..codegen.emit import units
         unit = units(d)["u"] if args.path == "secondary" else "source-units"
         files = X.emit_c(exc, d.name, unit, args.emit_c)
     atomic_write(Path(args.output_file).resolve(), X.record_bytes(u, y, d.plant.fs, desc), args.output_file)

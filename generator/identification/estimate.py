@@ -37,7 +37,7 @@ class Model:
     notes: list = field(default_factory=list)
 
     def freqresp(self, f_hz):
-        from ..plant import frequency_response
+        from ..design.plant import frequency_response
         z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f_hz, float)) * self.dt)
         return frequency_response(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), z)[:, 0, 0] + self.D
 

@@ -123,7 +123,7 @@ def default_amplitude(design, path):
     """A level that keeps the response at most 30 % of the ADC's full scale at the path's
     largest gain (and, for the command, at most a fifth of the actuator's limit): clear of
     clipping, far above the sensor noise."""
-    from .. import simulate as S
+    from ..analysis import simulate as S
     sc = S.scenario(design, "case1")
     ss = design.plant.secondary if path == "secondary" else design.plant.primary
     if ss is None:
@@ -152,7 +152,7 @@ def excitation(design, kind, seconds, amplitude=None, path="secondary", **kw):
 
 def check_range(design, u, path):
     """Refuse an excitation the converters would clip: the command beyond the DAC's range."""
-    from .. import simulate as S
+    from ..analysis import simulate as S
     sc = S.scenario(design, "case1")
     if path == "secondary" and sc.dac_bits and np.max(np.abs(u)) > sc.dac_full_scale:
         raise YkgenError(f"the excitation's peak {np.max(np.abs(u)):g} is beyond the DAC's full scale "
@@ -164,7 +164,7 @@ def run(design, u, path="secondary", seed=None):
     """The design's plant driven by ``u``: the secondary path (u the command, through the DAC)
     or the primary path (u the disturbance source), plus the sensor noise, through the ADC of
     the simulation settings. Returns the measured output."""
-    from .. import simulate as S
+    from ..analysis import simulate as S
     pl = design.plant
     sc = S.scenario(design, "case1")
     lsb_a, adc_fs, lsb_d, dac_fs = S._converters(sc)
@@ -200,7 +200,7 @@ def emit_c(exc, name, unit, outdir):
     import jinja2
     from importlib import resources
     from .. import __version__
-    from ..emit import literal
+    from ..codegen.emit import literal
     from ..outputs import staged_dir
     if exc.kind != "prbs" and exc.table.size > MAX_TABLE_SAMPLES:
         raise YkgenError(f"the {exc.kind}'s period is {exc.table.size} samples, more than the {MAX_TABLE_SAMPLES} a "

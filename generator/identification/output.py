@@ -25,7 +25,7 @@ def _matrix(M):
 def _conditioned(model):
     """The model in the coordinates the design uses (real modal form, each mode's input and
     output vectors of equal norm): the file is readable and its numbers well scaled."""
-    from ..plant import StateSpace, conditioned
+    from ..design.plant import StateSpace, conditioned
     s = conditioned(StateSpace(model.A, model.B, model.C, model.dt))
     return s.A, s.B, s.C
 

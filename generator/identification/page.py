@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from . import identify as I
-from ..report import _save
+from ..analysis.report import _save
 
 
 def _fig_order(r, path):

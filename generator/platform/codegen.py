@@ -10,10 +10,10 @@ import jinja2
 import numpy as np
 
 from .. import __version__
-from .. import emit
+from ..codegen import emit
 from ..config import _prefix
 from ..outputs import staged_dir
-from ..reference import DTYPES
+from ..codegen.reference import DTYPES
 from .multi import N_CHANNELS
 
 

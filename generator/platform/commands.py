@@ -2,7 +2,6 @@
 import json
 from pathlib import Path
 
-import numpy as np
 
 from ..errors import YkgenError
 from . import hexapod
@@ -23,7 +22,7 @@ def unsupported(command):
 
 
 def summary(pd):
-    from ..report_text import design_summary
+    from ..analysis.report_text import design_summary
     hx = pd.platform
     h = pd.config["hexapod"]
     m, _, _ = hexapod.modes(hx)
@@ -72,7 +71,7 @@ def verify(args, pd, write_json):
     import tempfile
     import shutil
     from . import codegen, proof
-    from .. import verify as ver
+    from ..codegen import verify as ver
     prec = pd.precision if args.precision in (None, "both") else args.precision
     if args.precision == "both":
         raise YkgenError("--precision both: a platform is verified in one precision at a time")

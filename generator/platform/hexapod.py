@@ -29,7 +29,7 @@ import scipy.linalg
 import scipy.signal
 
 from ..errors import YkgenError
-from ..plant import STRUT_PARAMETERS, StateSpace
+from ..design.plant import STRUT_PARAMETERS, StateSpace
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 

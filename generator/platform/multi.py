@@ -5,9 +5,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import design as designmod
-from .. import plant as plantmod
-from .. import youla
+from ..design import assembly as designmod
+from ..design import plant as plantmod
+from ..design import youla
 from ..errors import YkgenError
 from . import hexapod
 

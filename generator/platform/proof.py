@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import simulate as sim
-from .. import verify as ver
+from ..analysis import simulate as sim
+from ..codegen import verify as ver
 from ..errors import YkgenError
-from ..reference import DTYPES
+from ..codegen.reference import DTYPES
 from . import codegen
 from . import run as prun
 from .multi import N_CHANNELS
@@ -156,7 +156,7 @@ def verify_platform(pd, directory, precision, scenarios=("case1", "case2"), seco
             out.update(ok=False, mismatch=ls.mismatch)
             return out
     rng = np.random.default_rng(seed)
-    from ..design import coefficients
+    from ..design.assembly import coefficients
     coeffs = coefficients(pd.channels[0])
     for i in range(random_runs):
         creg, ref = fresh()

@@ -8,12 +8,11 @@ working type (V rounded to it once); without one, channel i is strut i's.
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
-from .. import simulate as sim
-from ..design import coefficients
+from ..analysis import simulate as sim
+from ..design.assembly import coefficients
 from ..errors import YkgenError
-from ..reference import DTYPES, Regulator, seq_dot
+from ..codegen.reference import DTYPES, Regulator, seq_dot
 from .multi import N_CHANNELS
 
 #: the platform's own scenarios: one strut failing or saturating after the loop has converged
@@ -107,7 +106,7 @@ def scenario_names(pd):
 
 def wrench_response(hx, f_hz):
     """The open-loop response from each base wrench DOF to each strut sensor: (len(f), 6, 6)."""
-    from ..plant import dense_response
+    from ..design.plant import dense_response
     z = np.exp(2j * np.pi * np.asarray(f_hz, float) * hx.dt)
     return dense_response(hx.A, hx.Bw, hx.Cy, z)
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import simulate as sim
-from ..targets import build_image, profile
+from ..analysis import simulate as sim
+from ..targets.profiles import build_image, profile
 from . import codegen
 from . import run as prun
 from .multi import N_CHANNELS
@@ -68,7 +68,7 @@ def size_platform(pd, target, clock_hz, scenario="case1", seconds=0.5, toolchain
     p = profile(target)
     import dataclasses
     d = pd if pd.precision == p.precision else dataclasses.replace(pd, precision=p.precision)
-    from ..emulate import Emulator
+    from ..targets.emulate import Emulator
     with tempfile.TemporaryDirectory(prefix="ykgen-size-") as tmp:
         gen = Path(tmp) / "gen"
         codegen.generate(d, gen, p.precision)

@@ -16,8 +16,8 @@ import warnings
 import numpy as np
 
 from . import simulate as sim
-from . import youla
-from .errors import YkgenError
+from ..design import youla
+from ..errors import YkgenError
 
 #: The paper's Table 1 (sigma on, sigma off, 20 lg(On/Off)) per scenario segment.
 PAPER_TABLE1 = {
@@ -208,7 +208,7 @@ def _units(d):
     """{"u": command, "y": sensor, "src": disturbance source} units, None where unknown: the
     plant's own attributes, else the design file's [plant] input_unit / output_unit, else the
     built-in plant's (emit.BUILTIN_UNITS)."""
-    from .emit import BUILTIN_UNITS
+    from ..codegen.emit import BUILTIN_UNITS
     p, cfg = d.plant, (d.config or {}).get("plant", {}) or {}
     u0, y0 = BUILTIN_UNITS.get(p.name, (None, None))
     return {"u": getattr(p, "input_unit", None) or cfg.get("input_unit") or u0,
@@ -509,7 +509,7 @@ def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced
     (written beside it and swapped in whole, ykgen.outputs; ``outdir`` must be new, empty or
     an unchanged earlier report). ``segment_s`` shortens every
     scenario segment (quick reports and tests)."""
-    from .outputs import staged_dir
+    from ..outputs import staged_dir
     prog = Progress(progress)
     with staged_dir(outdir, "report", "the report", {"design": design.name}) as tmp:
         doc = _build(design, tmp, segment_s, prog, bases, hinf)
@@ -521,8 +521,8 @@ TOLERANCE_SCALES = (("frequency", (0.9, 0.95, 0.98, 0.99, 1.01, 1.02, 1.05, 1.1)
 
 
 def _tolerance_table(d, theta, doc):
-    from .plant import perturbed
-    from .youla import frozen_loop_radius
+    from ..design.plant import perturbed
+    from ..design.youla import frozen_loop_radius
 
     rows, rec = [], []
     zero = np.zeros(d.basis.n_q)
@@ -550,7 +550,7 @@ def _build(d, out, segment_s, prog, bases, hinf):
     # the plant
     _fig_bode(d, out / "plant_bode.png")
     _fig_pz(d, out / "plant_pz.png")
-    from .realization import modal_form
+    from ..design.realization import modal_form
     m = modal_form(d.G.A, [d.G.B])
     cond = float(np.linalg.cond(m.T))
     poles = d.G.poles()
@@ -702,7 +702,7 @@ def _build(d, out, segment_s, prog, bases, hinf):
 def _with_basis(d, kind):
     """The same design with another Q basis (designs given in Python, with no file to reload).
     Kautz functions come in pairs: an odd n_q is rounded up for that row."""
-    from .design import build
+    from ..design.assembly import build
     cfg = copy.deepcopy(d.config)
     cfg["youla"]["basis"] = kind
     if kind == "kautz" and cfg["youla"]["n_q"] % 2:

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import emit, verify
-from .design import coefficients
-from . import simulate as sim
-from .reference import Regulator
-from .targets import build_image, profile
-from .verify import Lockstep, Report, _dims
+from ..codegen import emit, verify
+from ..design.assembly import coefficients
+from ..analysis import simulate as sim
+from ..codegen.reference import Regulator
+from .profiles import build_image, profile
+from ..codegen.verify import Lockstep, Report, _dims
 
 
 #: the plant orders added to the design's own for the fit of cycles against the order
@@ -23,8 +23,8 @@ PROBE_SAMPLES = 20
 def _probe_design(design, order, precision):
     """The design's settings on a random stable plant of ``order`` (a probe for the cycles at
     that order); None if no seed of a few gives a design."""
-    from .design import build
-    from .plant import Plant, random_stable
+    from ..design.assembly import build
+    from ..design.plant import Plant, random_stable
     for seed in range(5):
         G = random_stable(order, seed=1000 + order + seed, dt=design.plant.dt)
         cfg = copy.deepcopy(design.config)
@@ -71,7 +71,7 @@ def largest_order(design, p, toolchain, budget, fraction, n0, c0):
     order; a parabola for the dense one), then probes at that order and around it until the
     largest order that fits and the next one that does not are both measured. Returns (that
     order, capped at the order bound, and every measured (order, cycles) point)."""
-    from .plant import MAX_ORDER
+    from ..design.plant import MAX_ORDER
     limit = fraction * budget
     pts = {n0: c0}
     with tempfile.TemporaryDirectory(prefix="ykgen-probe-") as tmp:
@@ -205,7 +205,7 @@ def size_many(jobs, clock_hz, scenario, seconds, toolchain, fraction, fit_orders
 
 
 def _largest(r):
-    from .plant import MAX_ORDER
+    from ..design.plant import MAX_ORDER
     n = r["largest_order_n"]
     if n is None:
         return "-"

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .errors import YkgenError
+from ..errors import YkgenError
 
 
 @dataclass

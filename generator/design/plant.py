@@ -13,7 +13,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .errors import YkgenError
+from ..errors import YkgenError
 
 try:
     import tomllib

@@ -17,10 +17,10 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from . import __version__
-from .design import coefficients, linear_matrix
-from .errors import YkgenError
-from .outputs import staged_dir
+from .. import __version__
+from ..design.assembly import coefficients, linear_matrix
+from ..errors import YkgenError
+from ..outputs import staged_dir
 from .reference import DTYPES
 
 RUNTIME_FILES = ("ykrt.h",)

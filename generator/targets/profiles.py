@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
-from .errors import YkgenError, did_you_mean
+from ..errors import YkgenError, did_you_mean
 
 COMMON = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
 

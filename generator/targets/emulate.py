@@ -14,7 +14,7 @@ import numpy as np
 INT_BYTES = 21 * 4
 from elftools.elf.elffile import ELFFile
 
-from .errors import YkgenError
+from ..errors import YkgenError
 
 STACK_TOP = 0x2F000000
 STACK_SIZE = 0x10000

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .errors import YkgenError
+from ..errors import YkgenError
 from .plant import StateSpace
 
 

@@ -23,10 +23,10 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .config import MISMATCH_KEYS
-from .errors import YkgenError, did_you_mean
-from .plant import StateSpace, perturbed
-from .reference import Regulator
+from ..config import MISMATCH_KEYS
+from ..errors import YkgenError, did_you_mean
+from ..design.plant import StateSpace, perturbed
+from ..codegen.reference import Regulator
 
 
 @dataclass
@@ -77,7 +77,7 @@ class Fault:
         return self.start_s + self.duration_s
 
 
-from .config import FAULT_KINDS  # noqa: E402,F401  (one list for the file check and the simulator)
+from ..config import FAULT_KINDS  # noqa: E402,F401  (one list for the file check and the simulator)
 
 BUILTIN = {
     "case1": ([[35.0, 70.0, 105.0]], 10.0, "the paper's case one: 35, 70 and 105 Hz"),
@@ -286,7 +286,7 @@ def filter_ss(ss, u):
     """The response of a strictly proper model to the input sequence u (zero initial state),
     as a parallel sum of its modes, each a second- or first-order lfilter (fast and well
     conditioned, unlike one high-order transfer function)."""
-    from .realization import modal_form
+    from ..design.realization import modal_form
     m = modal_form(ss.A, [ss.B])
     b, c = m.to_modal(ss.B), m.from_modal(ss.C)
     blocks = m.blocks()
@@ -358,7 +358,7 @@ def run(design, sc, precision=None, record_states=False, on_sample=None, regulat
     regulator consumed (after the ADC), e.g. to run a compiled regulator in lockstep.
     ``regulator``: a fresh reference Regulator to use (default: one built from the design)."""
     precision = precision or design.precision
-    from .design import coefficients
+    from ..design.assembly import coefficients
     reg = regulator if regulator is not None else Regulator(coefficients(design), precision)
     wd, noise, sensor, G = _inputs(design, sc)
     n = wd.shape[0]
@@ -406,8 +406,8 @@ def run_many(design, scenarios, precision=None):
     (tests/test_batch.py), at a fraction of the cost from about two runs on. The plant of each
     run takes the same operations as in ``run``, so each Run, metrics included, is the one
     ``run`` returns."""
-    from .batch import BatchRegulator
-    from .design import coefficients
+    from ..codegen.batch import BatchRegulator
+    from ..design.assembly import coefficients
     precision = precision or design.precision
     R = len(scenarios)
     if R == 1 or design.supervisor is not None:

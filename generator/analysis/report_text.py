@@ -1,7 +1,7 @@
 """Plain-text design summary for the terminal (analysis path: float64, numpy freely)."""
 import numpy as np
 
-from . import youla
+from ..design import youla
 
 
 def _fz(lam, dt):
@@ -42,7 +42,7 @@ def design_summary(d):
 def robust_central(d, scales=(0.9, 1.1)):
     """The central loop's largest closed-loop pole on the design model with every modal
     frequency scaled (the simulator's `plant_frequency_scale` perturbation)."""
-    from .plant import perturbed
+    from ..design.plant import perturbed
     out = []
     for s in scales:
         A = youla.interconnection(perturbed(d.G, s), d.central)[0]

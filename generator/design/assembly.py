@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import config as cfgmod
+from .. import config as cfgmod
 from . import central as centralmod
 from . import models
 from . import plant as plantmod
 from . import youla
-from .errors import YkgenError, did_you_mean
+from ..errors import YkgenError, did_you_mean
 from .realization import DENSE_REMEDY, modal_form
 
 EXAMPLES = {
@@ -83,7 +83,7 @@ def load_design(spec, overrides=None):
         cfg = cfgmod.load(p, overrides)
         base, file = p.parent, str(p)
     if cfg["plant"]["example"] == "hexapod":
-        from .platform.multi import build as build_platform
+        from ..platform.multi import build as build_platform
         return build_platform(cfg, file)
     return build(cfg, base, file)
 

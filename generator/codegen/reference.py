@@ -17,7 +17,7 @@ One sample (docs/algorithm.md), with the command prepared at the end of the prev
 """
 import numpy as np
 
-from .rls import bierman_update
+from ..design.rls import bierman_update
 
 DTYPES = {"float32": np.float32, "float64": np.float64}
 

@@ -18,9 +18,10 @@ import copy
 
 import numpy as np
 
-from . import simulate as S, youla
-from .mismatch import mismatched
-from .errors import YkgenError
+from ..analysis import simulate as S
+from . import youla
+from ..analysis.mismatch import mismatched
+from ..errors import YkgenError
 from .plant import LIGHT_DAMPING
 
 #: the frequencies the modulus margin is taken over, as fractions of the sample rate
@@ -70,7 +71,7 @@ def check(design):
     bounds = stated(design.config)
     if not bounds:
         return None
-    from .design import tone_set_thetas
+    from .assembly import tone_set_thetas
     thetas = [np.zeros(design.basis.n_q)] + tone_set_thetas(design.G, design.central, design.basis, design.Fz,
                                                             design.tones_hz)
     f = np.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, MARGIN_POINTS)

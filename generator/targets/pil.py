@@ -15,7 +15,7 @@ write: ``output()`` returns that command, and ``update(y)`` puts y in the ADC re
 lets the handler finish. A handler that reads the ADC before writing the DAC cannot be
 served this way, and that order is reported as the error it is.
 
-The Python reference (``ykgen.reference.Regulator``) runs alongside; every DAC value is
+The Python reference (``ykgen.codegen.reference.Regulator``) runs alongside; every DAC value is
 compared with its command as bits.
 """
 import copy
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import YkgenError
+from ..errors import YkgenError
 
 def _examples_dir():
     """The firmware examples: shipped in the package (ykgen.firmware_examples), which in a
@@ -39,7 +39,7 @@ def _examples_dir():
     try:
         return Path(str(importlib.resources.files("ykgen.firmware_examples")))
     except ModuleNotFoundError:
-        return Path(__file__).resolve().parent.parent / "firmware_examples"
+        return Path(__file__).resolve().parents[2] / "firmware_examples"
 
 
 EXAMPLES = _examples_dir()
@@ -100,10 +100,10 @@ MCAUSE_MTI = 0x80000007
 def board(target):
     if target in BOARDS:
         return BOARDS[target]
-    from .targets import PROFILES
+    from .profiles import PROFILES
     if target in PROFILES:
         raise YkgenError(f"no firmware example for target '{target}'; ykgen pil runs {', '.join(BOARDS)}")
-    from .errors import did_you_mean
+    from ..errors import did_you_mean
     raise YkgenError(f"unknown target '{target}'{did_you_mean(target, BOARDS)}; ykgen pil runs {', '.join(BOARDS)}")
 
 
@@ -118,7 +118,7 @@ def build_firmware(target, gen_dir, name, workdir, toolchain="zig", examples=Non
     """Compile the example for ``target`` around the regulator in ``gen_dir``, with the flags
     of its Makefile and the compiler of the target's profile; returns the ELF path.
     ``examples``: another directory of firmware examples (default: the checkout's)."""
-    from .targets import COMMON, compiler_command, profile
+    from .profiles import COMMON, compiler_command, profile
     b = board(target)
     p = profile(target)
     src = example_dir(b, examples)
@@ -619,7 +619,7 @@ def _bits(x):
 
 
 def _hex(b):
-    from .verify import _hexbits
+    from ..codegen.verify import _hexbits
     return _hexbits(np.uint32(b).view(np.float32))
 
 
@@ -628,7 +628,7 @@ class FirmwareRegulator:
     regulator runs alongside, and each DAC value is compared with its command as bits."""
 
     def __init__(self, machine, ref, dims):
-        from .verify import LAYOUT, state_sizes
+        from ..codegen.verify import LAYOUT, state_sizes
         self.m, self.ref = machine, ref
         sizes = state_sizes(dims)
         self.nq = dims["NQ"]
@@ -694,12 +694,12 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
     returns a dict of the metrics, the counts and the comparison (and the Machine's trace).
     ``elf``: run this image instead, built from the example and this design's generated code
     (by its Makefile or CMake, say)."""
-    from . import emit
-    from . import simulate as sim
-    from .design import coefficients
-    from .reference import Regulator
-    from .targets import profile
-    from .verify import _dims
+    from ..codegen import emit
+    from ..analysis import simulate as sim
+    from ..design.assembly import coefficients
+    from ..codegen.reference import Regulator
+    from .profiles import profile
+    from ..codegen.verify import _dims
     b = board(target)
     p = profile(target)
     sc = sim.shortened(sim.scenario(design, scenario), seconds)

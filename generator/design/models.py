@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import MAX_RATE_HZ
-from .errors import YkgenError
+from ..config import MAX_RATE_HZ
+from ..errors import YkgenError
 from . import plant
 from .plant import from_ss, from_tf
 

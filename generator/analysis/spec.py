@@ -6,9 +6,10 @@ import copy
 
 import numpy as np
 
-from . import simulate as S, youla
-from .design import coefficients
-from .reference import Regulator
+from . import simulate as S
+from ..design import youla
+from ..design.assembly import coefficients
+from ..codegen.reference import Regulator
 
 SUPPRESSION_DB = 40.0
 AMPLIFICATION_LIMIT_DB = {1: 6.0, 2: 7.0, 3: 9.0}

@@ -15,7 +15,8 @@ import copy
 
 import numpy as np
 
-from . import simulate as S, youla
+from . import simulate as S
+from ..design import youla
 
 FREQUENCY = (0.8, 0.9, 0.95, 0.98, 1.02, 1.05, 1.1, 1.2)
 DAMPING = (0.3, 0.5, 2.0, 3.0)

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import YkgenError
+from ..errors import YkgenError
 from .reference import DTYPES, Regulator
-from .emulate import INT_BYTES
+from ..targets.emulate import INT_BYTES
 from .verify import (LAYOUT, Mismatch, _dims, _hexbits, delay_length, random_sequence, ref_row, state_sizes,
                      STATUS_FIELDS)
 
@@ -90,8 +90,8 @@ class Sequence:
 
 def record(design, precision, dm, scenarios, random_runs, random_samples, seed=0):
     """The reference's states on the inputs of ``verify``."""
-    from . import simulate as sim
-    from .design import coefficients
+    from ..analysis import simulate as sim
+    from ..design.assembly import coefficients
     coeffs = coefficients(design)
     sizes, t = state_sizes(dm), DTYPES[precision]
     seqs = []
@@ -201,7 +201,7 @@ def run_matrix(design, directory, precision, seqs, compiler_names=None, flag_set
     directory = Path(directory).resolve()
     name = design.name
     dm = _dims((directory / f"{name}.h").read_text(), name.upper())
-    from .design import coefficients
+    from ..design.assembly import coefficients
     delay_len = delay_length(coefficients(design)["basis"])
     rows = []
     for c in names:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import YkgenError
+from ..errors import YkgenError
 from .reference import DTYPES, Regulator
 
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
@@ -146,7 +146,7 @@ def compiled(design, precision=None):
     (``CFLAGS``) and loaded. Returns ``make()``, which gives a fresh ``CRegulator`` each call:
     the engine ``ykgen simulate --engine c`` runs, the same bits as the reference (which is
     what ``verify`` checks) and many times faster."""
-    from .design import coefficients
+    from ..design.assembly import coefficients
     from .emit import generate
     precision = precision or design.precision
     with tempfile.TemporaryDirectory(prefix="ykgen-engine-") as tmp:
@@ -299,8 +299,8 @@ class Lockstep:
 def verify_dir(design, directory, precision, scenarios=("case1", "case2"), random_runs=3,
                random_samples=2000, seed=0, progress=None):
     """Build ``directory``'s code and run it in lockstep with the reference."""
-    from . import simulate as sim
-    from .design import coefficients
+    from ..analysis import simulate as sim
+    from ..design.assembly import coefficients
     ffi, lib, dm = build(directory, design.name)
     if dm["real"] != ("float" if precision == "float32" else "double"):
         raise YkgenError(f"'{directory}' holds {dm['real']} code, not {precision}")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from .errors import YkgenError
+from ..errors import YkgenError
 from .plant import StateSpace, checked_response, dense_response, frequency_response
 
 BASES = ("delay", "spaced_delay", "laguerre", "kautz")
