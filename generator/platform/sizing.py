@@ -9,6 +9,7 @@ import numpy as np
 
 from ..analysis import simulate as sim
 from ..targets.profiles import build_image, profile
+from ..targets.sizing import image_sizes
 from . import codegen
 from . import run as prun
 from .multi import N_CHANNELS
@@ -86,19 +87,8 @@ def size_platform(pd, target, clock_hz, scenario="case1", seconds=0.5, toolchain
                 mismatch.append(f"sample {k}: commands differ (target {u}, reference {r})")
         sc = sim.shortened(prun.scenario(d, scenario), seconds)
         run = prun.run(d, sc, p.precision, regulator=ref, on_sample=step)
-        code = coeff = lib = 0
         pres = tuple(f"{u}_" for u in [d.name] + units)
-        for name, (val, size, typ, bind, shndx) in emu.sym_values.items():
-            if not size:
-                continue
-            sect = emu.section_names.get(shndx, "") if isinstance(shndx, int) else ""
-            if typ == "STT_FUNC":
-                if name.startswith(pres + ("ykrt_",)):
-                    code += size
-                elif not name.startswith("ykh_"):
-                    lib += size
-            elif typ == "STT_OBJECT" and name.startswith(pres) and sect.startswith((".rodata", ".data", ".text")):
-                coeff += size
+        code, coeff, lib = image_sizes(emu, pres)
         state = emu.sym_values["ykh_state"][1]
         stat = emu.static_stack()
         stack_static = max([v for k, v in stat.items() if str(k).startswith(pres)] or [0])

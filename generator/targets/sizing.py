@@ -115,6 +115,26 @@ def largest_order(design, p, toolchain, budget, fraction, n0, c0):
     return lo, sorted((n, c) for n, c in pts.items() if c is not None)
 
 
+def image_sizes(emu, prefixes):
+    """(code, coefficients, library) bytes of the regulator in an image, from the symbol table:
+    the functions and objects named with one of ``prefixes``, the runtime's static functions
+    the compiler kept out of line (the regulator's code too), and every other function but the
+    harness's (the library: soft float, compiler runtime)."""
+    code = coeff = lib = 0
+    for name, (val, size, typ, bind, shndx) in emu.sym_values.items():
+        if not size:
+            continue
+        sect = emu.section_names.get(shndx, "") if isinstance(shndx, int) else ""
+        if typ == "STT_FUNC":
+            if name.startswith(tuple(prefixes) + ("ykrt_",)):
+                code += size
+            elif not name.startswith("ykh_"):
+                lib += size
+        elif typ == "STT_OBJECT" and name.startswith(tuple(prefixes)) and sect.startswith((".rodata", ".data", ".text")):
+            coeff += size
+    return code, coeff, lib
+
+
 def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolchain="zig",
                 fraction=0.5, fit_orders=False):
     p = profile(target)
@@ -133,20 +153,8 @@ def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolcha
         run = runner(d, sc, p.precision, on_sample=ls.step, regulator=ref)
         ls.finish()
         # sizes of the regulator alone, from the symbol table
-        code = coeff = lib = 0
         pre = d.name + "_"
-        for name, (val, size, typ, bind, shndx) in emu.sym_values.items():
-            if not size:
-                continue
-            sect = emu.section_names.get(shndx, "") if isinstance(shndx, int) else ""
-            if typ == "STT_FUNC":
-                # the runtime's static functions the compiler kept out of line are the regulator's code
-                if name.startswith((pre, "ykrt_")):
-                    code += size
-                elif not name.startswith("ykh_"):
-                    lib += size
-            elif typ == "STT_OBJECT" and name.startswith(pre) and sect.startswith((".rodata", ".data", ".text")):
-                coeff += size
+        code, coeff, lib = image_sizes(emu, (pre,))
         state = emu.sym_values["ykh_state"][1]
         sect_size = {k: emu.sections[k]["sh_size"] for k in (".text", ".rodata", ".data", ".bss") if k in emu.sections}
         stat = emu.static_stack()
