@@ -319,14 +319,16 @@ def cmd_size(args):
     if args.list_targets:
         w = max(map(len, PROFILES))
         for k, p in PROFILES.items():
-            print(f"{k:<{w}}  {p.description}; cycle model: {p.cycle_source}")
+            print(f"{k:<{w}}  {p.description}; {p.clock_hz / 1e6:g} MHz ({p.clock_source}); cycle model: "
+                  f"{p.cycle_source}")
         return 0
     _check_json(args.json, "size")
     targets = args.target or ["cortex-m4f"]
     from .targets.profiles import profile
     for t in targets:
         profile(t)  # unknown names fail before any work
-    _positive(args.clock_hz, "--clock-hz", at_most=1e11)
+    if args.clock_hz is not None:
+        _positive(args.clock_hz, "--clock-hz", at_most=1e11)
     _positive(args.fraction, "--fraction", at_most=1.0)
     _positive(args.seconds, "--seconds", at_most=3600.0)
     for opt in ("budget_cycles", "budget_flash", "budget_ram"):
@@ -349,7 +351,8 @@ def cmd_size(args):
         compare["target"] = f"{targets[0]}, dense"
     if not args.target:
         print("target cortex-m4f (the default; choose with --target, see --list-targets)")
-    print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {args.clock_hz / 1e6:g} MHz, "
+    clocks = ", ".join(f"{r['target']} {r['clock_hz'] / 1e6:g} MHz" for r in rows)
+    print(f"design {d.name} ({d.plant.name}, {d.plant.fs:g} Hz, {d.realization}), clock {clocks}, "
           f"{rows[0]['samples']} samples of scenario {args.scenario}; cycles are estimates from each core's "
           "documented instruction timings")
     print(sizing.markdown(rows + ([compare] if compare else [])))
@@ -504,8 +507,9 @@ def build_parser():
     z.add_argument("--target", action="append", metavar="TARGET",
                    help=f"a target profile (repeatable; default: cortex-m4f; one of {', '.join(PROFILES)})")
     z.add_argument("--list-targets", action="store_true", help="list the target profiles and exit")
-    z.add_argument("--clock-hz", type=float, default=168e6, metavar="HZ",
-                   help="the core clock in Hz for the cycle budget (default: 168e6)")
+    z.add_argument("--clock-hz", type=float, metavar="HZ",
+                   help="the core clock in Hz for the cycle budget, for every target (default: each target's own "
+                        "typical clock, see --list-targets)")
     z.add_argument("--scenario", default="case1", help="the scenario to emulate (default: case1)")
     z.add_argument("--seconds", type=float, default=0.5, metavar="S",
                    help="seconds of the scenario to emulate (default: 0.5)")

@@ -88,7 +88,7 @@ def test_budgets_fail_when_over_and_pass_when_under(tmp_path):
     assert dense["target"] == "cortex-m4f, dense" and dense["bit_exact"]
     ratio = dense["instructions"]["max"] / doc["targets"][0]["instructions"]["max"]
     assert ratio > 1.2 and f"{ratio:.2f} x fewer instructions" in p.stdout
-    assert "| cortex-m4f, dense (float32) |" in p.stdout
+    assert "| cortex-m4f, dense (float32, 168 MHz) |" in p.stdout
 
 
 def test_size_bad_input():
@@ -96,6 +96,9 @@ def test_size_bad_input():
     assert p.returncode == 2 and "unknown target 'z80'" in p.stderr
     p = subprocess.run([sys.executable, "-m", "ykgen.cli", "size", "--list-targets"], capture_output=True, text=True)
     assert p.returncode == 0 and all(t in p.stdout for t in ALL)
+    # each target at the clock its class of part runs at
+    assert "cortex-m0plus  Cortex-M0+, no FPU (soft float); 133 MHz (RP2040 class)" in p.stdout
+    assert "rv32imac       RV32IMAC soft-core without FPU (soft float); 100 MHz" in p.stdout
 
 
 def test_missing_gnu_toolchain_names_the_package(monkeypatch):

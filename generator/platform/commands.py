@@ -187,7 +187,8 @@ def size(args, pd, targets, write_json):
     if args.fit_orders:
         raise YkgenError("--fit-orders takes a single-channel design")
     rows = [sizing.size_platform(pd, t, args.clock_hz, args.scenario, args.seconds, args.toolchain) for t in targets]
-    print(f"platform {pd.name} ({N_CHANNELS} channels as one unit, {pd.fs:g} Hz), clock {args.clock_hz / 1e6:g} MHz, "
+    clocks = ", ".join(f"{r['target']} {r['clock_hz'] / 1e6:g} MHz" for r in rows)
+    print(f"platform {pd.name} ({N_CHANNELS} channels as one unit, {pd.fs:g} Hz), clock {clocks}, "
           f"{rows[0]['samples']} samples of scenario {args.scenario} on the coupled platform; cycles are estimates "
           "from each core's documented instruction timings")
     print(sizing.markdown(rows))

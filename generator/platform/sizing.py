@@ -65,8 +65,9 @@ class _Target:
         return u
 
 
-def size_platform(pd, target, clock_hz, scenario="case1", seconds=0.5, toolchain="zig"):
+def size_platform(pd, target, clock_hz=None, scenario="case1", seconds=0.5, toolchain="zig"):
     p = profile(target)
+    clock_hz = clock_hz or p.clock_hz
     import dataclasses
     d = pd if pd.precision == p.precision else dataclasses.replace(pd, precision=p.precision)
     from ..targets.emulate import Emulator

@@ -31,6 +31,8 @@ class Profile:
     has_fpu: bool
     cycles: dict = field(default_factory=dict)   # class -> cycles; "taken" = branch penalty
     cycle_source: str = ""
+    clock_hz: float = 168e6  # the clock such a core typically runs at: the cycle budget's default
+    clock_source: str = ""
 
 
 # Cycle models. Cortex-M4: the Cortex-M4 Technical Reference Manual (ARM DDI 0439), chapter 3
@@ -56,23 +58,28 @@ PROFILES = {
     "cortex-m4f": Profile("cortex-m4f", "Cortex-M4F, single-precision FPU (float32)", "arm", "float32",
                           ["-target", "thumb-freestanding-eabihf", "-mcpu=cortex_m4+vfp4d16sp", "-mfloat-abi=hard"],
                           ("arm-none-eabi-gcc", ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]),
-                          "UC_CPU_ARM_CORTEX_M4", True, M4, "Cortex-M4 TRM (ARM DDI 0439) instruction timing"),
+                          "UC_CPU_ARM_CORTEX_M4", True, M4, "Cortex-M4 TRM (ARM DDI 0439) instruction timing",
+                          168e6, "STM32F4 class"),
     "cortex-m7d": Profile("cortex-m7d", "Cortex-M7, double-precision FPU (float64)", "arm", "float64",
                           ["-target", "thumb-freestanding-eabihf", "-mcpu=cortex_m7+fp_armv8d16", "-mfloat-abi=hard"],
                           ("arm-none-eabi-gcc", ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"]),
-                          "UC_CPU_ARM_CORTEX_M7", True, M7, "Cortex-M7 TRM (ARM DDI 0489), single issue assumed"),
+                          "UC_CPU_ARM_CORTEX_M7", True, M7, "Cortex-M7 TRM (ARM DDI 0489), single issue assumed",
+                          216e6, "STM32F76x class"),
     "cortex-m0plus": Profile("cortex-m0plus", "Cortex-M0+, no FPU (soft float)", "arm", "float32",
                              ["-target", "thumb-freestanding-eabi", "-mcpu=cortex_m0plus", "-mfloat-abi=soft"],
                              ("arm-none-eabi-gcc", ["-mcpu=cortex-m0plus", "-mthumb", "-mfloat-abi=soft"]),
-                             "UC_CPU_ARM_CORTEX_M0", False, M0P, "Cortex-M0+ TRM (ARM DDI 0484)"),
+                             "UC_CPU_ARM_CORTEX_M0", False, M0P, "Cortex-M0+ TRM (ARM DDI 0484)",
+                             133e6, "RP2040 class"),
     "rv32imf": Profile("rv32imf", "RV32IMF soft-core with an FPU (float32)", "riscv", "float32",
                        ["-target", "riscv32-freestanding", "-mcpu=generic_rv32+m+f", "-mabi=ilp32f"],
                        ("riscv64-unknown-elf-gcc", ["-march=rv32imf", "-mabi=ilp32f"]),
-                       "UC_CPU_RISCV32_ANY", True, RV, "generic in-order 5-stage RV32 core (estimate)"),
+                       "UC_CPU_RISCV32_ANY", True, RV, "generic in-order 5-stage RV32 core (estimate)",
+                       100e6, "a VexRiscv or NEORV32 on a mid-range FPGA"),
     "rv32imac": Profile("rv32imac", "RV32IMAC soft-core without FPU (soft float)", "riscv", "float32",
                         ["-target", "riscv32-freestanding", "-mcpu=generic_rv32+m+a+c", "-mabi=ilp32"],
                         ("riscv64-unknown-elf-gcc", ["-march=rv32imac", "-mabi=ilp32"]),
-                        "UC_CPU_RISCV32_SIFIVE_E31", False, RV, "generic in-order 5-stage RV32 core (estimate)"),
+                        "UC_CPU_RISCV32_SIFIVE_E31", False, RV, "generic in-order 5-stage RV32 core (estimate)",
+                        100e6, "a VexRiscv or NEORV32 on a mid-range FPGA"),
 }
 
 HARNESS = """#include "{name}.h"

@@ -135,9 +135,11 @@ def image_sizes(emu, prefixes):
     return code, coeff, lib
 
 
-def size_target(design, target, clock_hz, scenario="case1", seconds=2.0, toolchain="zig",
+def size_target(design, target, clock_hz=None, scenario="case1", seconds=2.0, toolchain="zig",
                 fraction=0.5, fit_orders=False):
+    """The sizing row of ``design`` on ``target`` at ``clock_hz`` (None: the target's own clock)."""
     p = profile(target)
+    clock_hz = clock_hz or p.clock_hz
     d = design
     if d.precision != p.precision:
         d = copy.copy(design)
@@ -227,7 +229,7 @@ def markdown(rows):
     for r in rows:
         i = r["instructions"]
         lines.append(
-            f"| {r['target']} ({r['precision']}) | {r['flash_bytes']} B ({r['code_bytes']} + {r['coefficient_bytes']} + "
+            f"| {r['target']} ({r['precision']}, {r['clock_hz'] / 1e6:g} MHz) | {r['flash_bytes']} B ({r['code_bytes']} + {r['coefficient_bytes']} + "
             f"{r['library_bytes']}) | {r['ram_bytes']} B | {r['stack_static_bytes']} / {r['stack_measured_bytes']} B | "
             f"{i['min']} / {i['median']:.0f} / {i['max']} ({i['update_max']} + {i['output_max']}) | "
             f"{r['cycles_estimate']['max']} | {100 * r['period_fraction']:.2f} % | {r['flops']} | "
