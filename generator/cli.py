@@ -377,6 +377,26 @@ def cmd_size(args):
     return 1 if over else 0
 
 
+def cmd_ranges(args):
+    from .design import load_design
+    from .analysis import ranges
+    _check_json(args.json, "ranges")
+    if args.seconds is not None:
+        _positive(args.seconds, "--seconds", at_most=3600.0)
+    d = _single(load_design(args.design, _overrides(args)), "ranges")
+    from .analysis import simulate as sim
+    names = sim.expand_names(d, args.scenario) if args.scenario else None
+    for n in names or []:
+        sim.scenario(d, n)  # unknown names fail before any work
+    doc = ranges.analyse(d, names, seconds=args.seconds)
+    print(f"design {d.name}: each signal's analytic bound, its largest value over {', '.join(doc['scenarios'])} and "
+          f"random sequences at the measurement limit (float64 reference), and the signed 32-bit format that holds it")
+    print(ranges.markdown(doc))
+    if args.json:
+        _write_json(args.json, "ranges", doc)
+    return 0
+
+
 def cmd_report(args):
     from .design.assembly import load_design
     from .analysis import report
@@ -502,6 +522,14 @@ def build_parser():
     rp.add_argument("--segment-seconds", type=float, metavar="S",
                     help="cut every scenario segment to S seconds, a quick look (default: the whole segments)")
     rp.add_argument("--quiet", action="store_true", help="no progress bar (there is none unless stderr is a terminal)")
+    g2 = _command(sub, "ranges", cmd_ranges, "bound every signal of the step, analytically and in simulation, and "
+                  "give the 32-bit fixed-point format each needs")
+    _design_args(g2, precision=("float32", "float64"))
+    g2.add_argument("--scenario", action="append", help="scenario name (repeatable; default: case1, case2, the "
+                    "design's own and the fault scenarios but the 25 s silence)")
+    g2.add_argument("--seconds", type=float, metavar="S", help="seconds of each scenario to simulate, a fault "
+                    "scenario's fault and one second after it kept (default: all)")
+    _json_arg(g2, "the table")
     z = _command(sub, "size", cmd_size, "cross-compile, emulate and size the regulator on target cores")
     _design_args(z, prefix=True)
     z.add_argument("--target", action="append", metavar="TARGET",
