@@ -316,17 +316,25 @@ def cmd_size(args):
     from .design.assembly import load_design
     from .targets import sizing
     from .targets.profiles import PROFILES
+    from .targets import rtl
     if args.list_targets:
         w = max(map(len, PROFILES))
         for k, p in PROFILES.items():
             print(f"{k:<{w}}  {p.description}; {p.clock_hz / 1e6:g} MHz ({p.clock_source}); cycle model: "
                   f"{p.cycle_source}")
+        why = rtl.missing()
+        print(f"{rtl.TARGET:<{w}}  {rtl.DESCRIPTION}; {rtl.CLOCK_HZ / 1e6:g} MHz; cycles counted on the RTL"
+              + (f" (not available here: {why})" if why else ""))
         return 0
     _check_json(args.json, "size")
     targets = args.target or ["cortex-m4f"]
     from .targets.profiles import profile
+    want_rtl = rtl.TARGET in targets
+    targets = [t for t in targets if t != rtl.TARGET]
     for t in targets:
         profile(t)  # unknown names fail before any work
+    if want_rtl and rtl.missing():
+        raise YkgenError(f"--target {rtl.TARGET}: {rtl.missing()}; the other targets need neither")
     if args.clock_hz is not None:
         _positive(args.clock_hz, "--clock-hz", at_most=1e11)
     _positive(args.fraction, "--fraction", at_most=1.0)
@@ -336,7 +344,11 @@ def cmd_size(args):
             _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
     d = load_design(args.design, _design_overrides(args))
     if _platform(d):
-        return _platform(d).size(args, d, targets, _write_json)
+        if want_rtl:
+            raise YkgenError(f"--target {rtl.TARGET} takes a single-channel design")
+        return _platform(d).size(args, d, targets or ["cortex-m4f"], _write_json)
+    if want_rtl and not targets:
+        return _size_rtl(args, d, rtl, None)
     jobs = [(d, t) for t in targets]
     if d.realization == "modal" and not args.no_compare:
         # the same design in the dense realization, on the first target, for comparison
@@ -371,10 +383,31 @@ def cmd_size(args):
             over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
     for line in over:
         print("over budget: " + line if "budget" in line else line)
+    doc = {"design": d.name, "targets": rows, "dense_comparison": compare, "ok": not over}
+    if want_rtl:
+        return _size_rtl(args, d, rtl, doc) or (1 if over else 0)
     if args.json:
-        _write_json(args.json, "size", {"design": d.name, "targets": rows, "dense_comparison": compare,
-                                        "ok": not over})
+        _write_json(args.json, "size", doc)
     return 1 if over else 0
+
+
+def _size_rtl(args, d, rtl, doc):
+    """The RTL soft-core's cycles beside the rv32imac estimate (docs/sizing.md)."""
+    samples = max(2, min(rtl.MAX_SAMPLES, int(round(args.seconds * d.plant.fs))))
+    clock = args.clock_hz or rtl.CLOCK_HZ
+    r = rtl.compare(d, args.scenario, samples, clock, args.toolchain)
+    print(rtl.summary(r, args.scenario))
+    ok = r["bit_exact"] and (args.budget_cycles is None or r["cycles_max"] <= args.budget_cycles)
+    if not r["bit_exact"]:
+        print(f"{rtl.TARGET}: NOT bit-exact: {r['mismatch']}")
+    elif not ok:
+        print(f"over budget: {rtl.TARGET}: {r['cycles_max']} cycles > budget {args.budget_cycles}")
+    doc = doc or {"design": d.name, "targets": [], "dense_comparison": None, "ok": True}
+    doc["rtl"] = r
+    doc["ok"] = doc["ok"] and ok
+    if args.json:
+        _write_json(args.json, "size", doc)
+    return 0 if doc["ok"] else 1
 
 
 def cmd_ranges(args):
