@@ -158,7 +158,7 @@ SOURCES = {
     "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
     "hexapod": lambda: _bench("bench_hexapod", []),
     "rtl-strut": lambda: _cli(["size", "strut", "--target", "vexriscv-rtl", "--seconds", "0.02"]),
-    "ranges-strut": lambda: _cli(["ranges", "strut", "--scenario", "case1", "--scenario", "fault-spike", "--seconds", "2"]),
+    "ranges-strut": lambda: _cli(["ranges", "strut", "--scenario", "case1", "--seconds", "2"]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
 }
 
