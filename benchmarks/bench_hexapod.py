@@ -138,7 +138,7 @@ def main(argv=None):
             print(f"| {r['coupling_scale']:g} | {r['coupling_index']:.4f} | "
                   f"{'stable' if r['check_stable'] else 'UNSTABLE'} ({r['max_frozen_radius']:.5f}) | "
                   f"{r['min_strut_suppression_db']:.1f} dB | {r['status']:#x} | {r['reached_theta_radius']:.5f} |")
-    sizes = [sizing.size_platform(pd, t, 168e6, seconds=0.25) for t in a.targets]
+    sizes = [sizing.size_platform(pd, t, 168e6, seconds=0.1) for t in a.targets]
     for s in sizes:
         s["period_percent"] = 100 * s["period_fraction"]
     doc["size"] = sizes

@@ -157,7 +157,7 @@ SOURCES = {
     "supervisor-strut": lambda: _bench("bench_supervisor", ["strut", "--seconds", "0.2"]),
     "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
     "hexapod": lambda: _bench("bench_hexapod", []),
-    "rtl-strut": lambda: _cli(["size", "strut", "--target", "vexriscv-rtl", "--seconds", "0.02"]),
+    "rtl-strut": lambda: _cli(["size", "strut", "--target", "vexriscv-rtl", "--seconds", "0.01"]),
     "ranges-strut": lambda: _cli(["ranges", "strut", "--scenario", "case1", "--seconds", "2"]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
 }

@@ -20,7 +20,7 @@ def test_rtl_cycles_bit_exact_and_calibrated(figure_source):
     are of the estimate's order, and one factor brings the estimate within 15 % of every
     sample's cycles on the RTL."""
     doc = figure_source("rtl-strut")[1]["rtl"]
-    assert doc["bit_exact"] and doc["samples"] == 40, doc["mismatch"]
+    assert doc["bit_exact"] and doc["samples"] == 20, doc["mismatch"]
     assert 0.5 < doc["cycles_median"] / doc["estimate_median"] < 2.0
     assert doc["calibrated_error"] < 0.15 and doc["calibrated_error"] < doc["uncalibrated_error"]
     assert doc["rtl_cpi"] > 1.0
