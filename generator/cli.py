@@ -371,18 +371,9 @@ def cmd_size(args):
     if compare:
         ratio = compare["instructions"]["max"] / rows[0]["instructions"]["max"]
         print(f"the modal realization runs {ratio:.2f} x fewer instructions a sample than the dense one on {targets[0]}")
-    over = []
-    for r in rows:
-        if args.budget_cycles is not None and r["cycles_estimate"]["max"] > args.budget_cycles:
-            over.append(f"{r['target']}: {r['cycles_estimate']['max']} cycles > budget {args.budget_cycles}")
-        if args.budget_flash is not None and r["flash_bytes"] > args.budget_flash:
-            over.append(f"{r['target']}: flash {r['flash_bytes']} B > budget {args.budget_flash}")
-        if args.budget_ram is not None and r["ram_bytes"] > args.budget_ram:
-            over.append(f"{r['target']}: RAM {r['ram_bytes']} B > budget {args.budget_ram}")
-        if not r["bit_exact"]:
-            over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
+    over = sizing.over_budget(rows, args.budget_cycles, args.budget_flash, args.budget_ram)
     for line in over:
-        print("over budget: " + line if "budget" in line else line)
+        print(line)
     doc = {"design": d.name, "targets": rows, "dense_comparison": compare, "ok": not over}
     if want_rtl:
         return _size_rtl(args, d, rtl, doc) or (1 if over else 0)

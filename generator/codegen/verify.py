@@ -75,16 +75,22 @@ void {name}_clear_status({name}_t *s, uint32_t bits);
     ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{name}.c")],
                    include_dirs=[str(directory)], extra_compile_args=CFLAGS,
                    extra_link_args=["-Wl,-Bsymbolic"])
-    # the build directory goes once the module is loaded: the mapped library outlives its file
+    mod = load_module(ffi, modname, f"'{directory / (name + '.c')}'")
+    return mod.ffi, mod.lib, dm
+
+
+def load_module(ffi, modname, what):
+    """Compile a cffi module set up with ``set_source`` and import it. The build directory goes
+    once the module is loaded: the mapped library outlives its file."""
     with tempfile.TemporaryDirectory(prefix="ykgen-verify-") as tmp:
         try:
             so = ffi.compile(tmpdir=tmp, verbose=False)
         except Exception as e:  # the compiler's message is in the exception
-            raise YkgenError(f"compiling '{directory / (name + '.c')}' failed: {e}") from None
+            raise YkgenError(f"compiling {what} failed: {e}") from None
         spec = importlib.util.spec_from_file_location(modname, so)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
-    return mod.ffi, mod.lib, dm
+    return mod
 
 
 class CRegulator:

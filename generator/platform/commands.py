@@ -192,16 +192,8 @@ def size(args, pd, targets, write_json):
           f"{rows[0]['samples']} samples of scenario {args.scenario} on the coupled platform; cycles are estimates "
           "from each core's documented instruction timings")
     print(sizing.markdown(rows))
-    over = []
-    for r in rows:
-        if args.budget_cycles is not None and r["cycles_estimate"]["max"] > args.budget_cycles:
-            over.append(f"over budget: {r['target']}: {r['cycles_estimate']['max']} cycles > budget {args.budget_cycles}")
-        if args.budget_flash is not None and r["flash_bytes"] > args.budget_flash:
-            over.append(f"over budget: {r['target']}: flash {r['flash_bytes']} B > budget {args.budget_flash}")
-        if args.budget_ram is not None and r["ram_bytes"] > args.budget_ram:
-            over.append(f"over budget: {r['target']}: RAM {r['ram_bytes']} B > budget {args.budget_ram}")
-        if not r["bit_exact"]:
-            over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
+    from ..targets.sizing import over_budget
+    over = over_budget(rows, args.budget_cycles, args.budget_flash, args.budget_ram)
     for line in over:
         print(line)
     if args.json:

@@ -3,7 +3,6 @@
 cffi, in lockstep with the reference's PlatformRegulator: the six commands and each channel's
 theta and status compared as bits every sample, on the coupled platform's scenarios and on
 random measurement sequences."""
-import importlib.util
 import itertools
 import os
 import tempfile
@@ -47,14 +46,7 @@ void {name}_set_adaptation({name}_t *s, int mode);
     ffi.set_source(modname, f'#include "{name}.h"',
                    sources=[str(directory / f"{s}.c") for s in [name] + units],
                    include_dirs=[str(directory)], extra_compile_args=ver.CFLAGS, extra_link_args=["-Wl,-Bsymbolic"])
-    with tempfile.TemporaryDirectory(prefix="ykgen-verify-") as tmp:
-        try:
-            so = ffi.compile(tmpdir=tmp, verbose=False)
-        except Exception as e:
-            raise YkgenError(f"compiling the platform '{directory / (name + '.c')}' failed: {e}") from None
-        spec = importlib.util.spec_from_file_location(modname, so)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
+    mod = ver.load_module(ffi, modname, f"the platform '{directory / (name + '.c')}'")
     return mod.ffi, mod.lib, R
 
 

@@ -115,6 +115,21 @@ def largest_order(design, p, toolchain, budget, fraction, n0, c0):
     return lo, sorted((n, c) for n, c in pts.items() if c is not None)
 
 
+def over_budget(rows, cycles=None, flash=None, ram=None):
+    """One line for each budget a sizing row exceeds and for each row that is not bit-exact."""
+    over = []
+    for r in rows:
+        if cycles is not None and r["cycles_estimate"]["max"] > cycles:
+            over.append(f"over budget: {r['target']}: {r['cycles_estimate']['max']} cycles > budget {cycles}")
+        if flash is not None and r["flash_bytes"] > flash:
+            over.append(f"over budget: {r['target']}: flash {r['flash_bytes']} B > budget {flash}")
+        if ram is not None and r["ram_bytes"] > ram:
+            over.append(f"over budget: {r['target']}: RAM {r['ram_bytes']} B > budget {ram}")
+        if not r["bit_exact"]:
+            over.append(f"{r['target']}: NOT bit-exact: {r['mismatch']}")
+    return over
+
+
 def image_sizes(emu, prefixes):
     """(code, coefficients, library) bytes of the regulator in an image, from the symbol table:
     the functions and objects named with one of ``prefixes``, the runtime's static functions
