@@ -18,9 +18,10 @@ are flexure joints that carry axial force only. The base plate hangs on its rope
 Why the struts couple. Seen from the struts, a body of mass matrix M has the mass matrix
 J^-T M J^-1. In the cubic configuration J^T J = diag(2, 2, 2, a^2/2, a^2/2, 2 a^2) (cube edge
 a, reference point at the cube's centre), so a body with mass m and inertia
-m a^2 diag(1/4, 1/4, 1) about the centre looks like six independent masses m/2: the six
-struts are six copies of the single strut, which is the paper's decoupling. A payload with
-another inertia, or its centre of mass away from the cube's centre, couples them.
+m a^2 diag(1/4, 1/4, 1) about the centre would look like six independent masses m/2: the six
+struts six copies of the single strut, the paper's decoupling. No rigid body has that inertia
+(Izz may not exceed Ixx + Iyy), so every real payload couples the struts, more so with its
+centre of mass away from the cube's centre; coupling_scale scales that coupling.
 """
 from dataclasses import dataclass, field
 
@@ -31,7 +32,6 @@ import scipy.signal
 from ..errors import YkgenError
 from ..design.plant import STRUT_PARAMETERS, StateSpace
 
-DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
 #: The struts' parameters that manufacturing spreads (strut_spread): the stiffnesses, the
 #: moving masses inside the strut, the dampings and the actuator's gain. The payload, the base
@@ -104,7 +104,7 @@ def body_mass_matrix(mass, inertia, com, ref):
 @dataclass
 class Hexapod:
     """The linearized platform at its sample rate. Inputs: the six piezo commands u (V) and
-    the base wrench w (N, N m; DOF_NAMES order); outputs: the six force sensors y (V) and the
+    the base wrench w (N, N m; in config.DOF_NAMES order); outputs: the six force sensors y (V) and the
     payload's acceleration a (m/s^2, rad/s^2, about its reference point)."""
     A: np.ndarray          # (n, n)
     Bu: np.ndarray         # (n, 6)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis import simulate as sim
+from ..config import DOF_NAMES
 from ..design.assembly import coefficients
 from ..errors import YkgenError
 from ..codegen.reference import DTYPES, Regulator, seq_dot
@@ -116,7 +117,7 @@ def disturbance(pd, sc):
     across segments, scaled so that the DOFs together put at most the scenario's amplitude on
     the strut that each reaches most ("output"), or in N and N m ("input")."""
     hx = pd.platform
-    dofs = [sim_dof(x) for x in pd.config["hexapod"]["disturbance_dof"]]
+    dofs = [DOF_NAMES.index(x) for x in pd.config["hexapod"]["disturbance_dof"]]
     n_seg = int(round(sc.segment_s * hx.fs))
     rng = np.random.default_rng(sc.seed)
     w = np.zeros((n_seg * len(sc.segments), N_CHANNELS))
@@ -133,11 +134,6 @@ def disturbance(pd, sc):
                     amp = amp / gain[f][dof]
                 w[i * n_seg:(i + 1) * n_seg, dof] += amp * np.sin(2 * np.pi * f * (k + i * n_seg) / hx.fs + ph)
     return w
-
-
-def sim_dof(name):
-    from ..config import DOF_NAMES
-    return DOF_NAMES.index(name)
 
 
 def run(pd, sc, precision=None, regulator=None, on_sample=None):
@@ -201,7 +197,6 @@ def run(pd, sc, precision=None, regulator=None, on_sample=None):
 def metrics(r):
     """Per strut, the strut's metrics (simulate.metrics); per payload DOF, the tones'
     suppression in its acceleration; and the worst of each."""
-    from ..config import DOF_NAMES
     sc, fs = r.scenario, r.fs
     struts = []
     for i in range(N_CHANNELS):
