@@ -1,6 +1,7 @@
 """The platform's design: one regulator per strut, each designed on its own strut's model
-(decentralized, as the paper proposes), and the check of the six together on the coupled
-platform (docs/hexapod.md)."""
+(decentralized, as the paper proposes), one for all on the struts' mean model, or one per
+strut-space mode (the coupling taken into account); and the check of the six together on
+the coupled platform with theta frozen (docs/hexapod.md)."""
 from dataclasses import dataclass, field
 
 import numpy as np
