@@ -145,7 +145,7 @@ SOURCES = {
     "verify-strut": lambda: _cli(["verify", "strut"]),
     "hinf-strut": lambda: _hinf("strut"),
     "hinf-gipsa": lambda: _hinf("gipsa"),
-    "size-strut": lambda: _cli(["size", "strut", "--seconds", "0.2"]
+    "size-strut": lambda: _cli(["size", "strut", "--seconds", "0.1"]
                                + [a for t in SIZE_TARGETS for a in ("--target", t)]),
     "size-fit": lambda: _cli(["size", "strut", "--target", "cortex-m4f", "--fit-orders", "--seconds", "0.05"]),
     "pil-strut": lambda: _cli(["pil", "strut", "--target", "cortex-m4f", "--scenario", "case1", "--seconds", "2"]),

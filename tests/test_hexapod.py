@@ -299,7 +299,7 @@ def test_cli_platform_commands(tmp_path, capsys):
     assert main(["robustness", "hexapod"]) == 2
     err = capsys.readouterr().err
     assert "takes a single-channel design" in err and "Traceback" not in err
-    assert main(["report", "hexapod", "-o", str(tmp_path / "rep"), "--segment-seconds", "1"]) == 0
+    assert main(["report", "hexapod", "-o", str(tmp_path / "rep"), "--segment-seconds", "0.5"]) == 0
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "| 6 |" in md and "| rz |" in md and "UNSTABLE" not in md
     assert {p.name for p in (tmp_path / "rep").glob("*.png")} == {"case1_struts.png", "case1_payload.png",
