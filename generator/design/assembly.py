@@ -18,7 +18,7 @@ from .realization import DENSE_REMEDY, modal_form
 EXAMPLES = {
     "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
     "gipsa": "the identified GIPSA-lab active suspension at 800 Hz (Landau et al. benchmark)",
-    "hexapod": "six of the strut in a cubic-hexapod Stewart platform: one regulator per strut-space mode",
+    "hexapod": "the cubic-hexapod Stewart platform: six built-in struts under one payload, one regulator per mode",
 }
 
 
