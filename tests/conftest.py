@@ -80,7 +80,8 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_strut_from_its_chirp_experiment", "test_the_map_against", "test_robustness_plot",
               "test_the_emitted_excitation", "test_engine_c_gives", "test_acceptance_on_the_coupled",
               "test_a_coupling_that_breaks", "test_without_coupling_each_channel", "test_platform_unit_bit_exact",
-              "test_rtl_cycles")
+              "test_rtl_cycles", "test_platform_unit_compiles", "test_cli_platform_commands",
+              "test_the_report_and_its_formats", "test_analytic_bounds_hold")
 
 
 def pytest_collection_modifyitems(config, items):
