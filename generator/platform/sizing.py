@@ -39,8 +39,8 @@ void ykh_update(void)
 class _Target:
     """The emulated platform unit with PlatformRegulator's interface; counts each call."""
 
-    def __init__(self, emu, precision, nq, units):
-        self.emu, self.nq = emu, nq
+    def __init__(self, emu, precision):
+        self.emu = emu
         self.t = np.float32 if precision == "float32" else np.float64
         self.fmt = "<f" if precision == "float32" else "<d"
         self.size = np.dtype(self.t).itemsize
@@ -77,7 +77,7 @@ def size_platform(pd, target, clock_hz=None, scenario="case1", seconds=0.5, tool
         units = d.unit_names()
         elf = build_image(p, gen, d.name, tmp, toolchain, HARNESS.format(name=d.name, n=N_CHANNELS), units)
         emu = Emulator(elf, p)
-        tgt = _Target(emu, p.precision, d.channels[0].basis.n_q, units)
+        tgt = _Target(emu, p.precision)
         ref = prun.PlatformRegulator(d, p.precision)
         mismatch = []
 
