@@ -226,32 +226,8 @@ def cmd_verify(args):
     doc = {"design": d.name, "plant": d.plant.name, "precisions": [], "files": [], "ok": True}
     if args.against:
         against = Path(args.against)
-        js = against / f"{d.name}.json"
-        if not against.is_dir():
-            raise YkgenError(f"--against '{against}': no such directory")
-        if not js.is_file():
-            raise YkgenError(f"'{against}' holds no {d.name}.json file: not a directory generated for design '{d.name}'")
-        try:
-            have = json.loads(js.read_text(encoding="utf-8"))
-        except (ValueError, OSError) as e:
-            raise YkgenError(f"'{js}' is not a readable JSON file ({e.__class__.__name__}); regenerate the "
-                             "directory with ykgen generate") from None
-        if not isinstance(have, dict):
-            raise YkgenError(f"'{js}' is not a serialized ykgen design; regenerate the directory with ykgen generate")
-        prec = have.get("precision")
-        if prec not in ("float32", "float64"):
-            raise YkgenError(f"'{js}' names no precision")
+        prec = ver.check_against(against, d.name, lambda p: emit.serialize(d, p), lambda p: emit.render(d, p), doc)
         precisions = [prec]
-        _, fresh_hash = emit.serialize(d, prec)
-        doc["hash"] = {"directory": have.get("hash"), "design": fresh_hash}
-        if have.get("hash") != fresh_hash:
-            doc["ok"] = False
-            print(f"design hash mismatch: {js} has {have.get('hash')}, the design gives {fresh_hash}")
-        diffs = ver.diff_dir(emit.render(d, prec), against)
-        doc["files"] = diffs
-        for line in diffs:
-            doc["ok"] = False
-            print(line)
         dirs = {prec: against}
     else:
         precisions = precisions or [d.precision]

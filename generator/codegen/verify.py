@@ -380,6 +380,40 @@ def random_sequence(rng, n, coeffs):
     return ys, actions
 
 
+def check_against(directory, name, serialize, render, doc):
+    """``verify --against DIRECTORY``: the directory's NAME.json against the design's own hash
+    (``serialize(precision)`` gives (document, hash)) and every file against a fresh
+    ``render(precision)``. Records the hash and the differing files in ``doc`` (``ok`` false on
+    any), prints each difference, and returns the directory's precision."""
+    import json
+    js = directory / f"{name}.json"
+    if not directory.is_dir():
+        raise YkgenError(f"--against '{directory}': no such directory")
+    if not js.is_file():
+        raise YkgenError(f"'{directory}' holds no {name}.json file: not a directory generated for design '{name}'")
+    try:
+        have = json.loads(js.read_text(encoding="utf-8"))
+    except (ValueError, OSError) as e:
+        raise YkgenError(f"'{js}' is not a readable JSON file ({e.__class__.__name__}); regenerate the "
+                         "directory with ykgen generate") from None
+    if not isinstance(have, dict):
+        raise YkgenError(f"'{js}' is not a serialized ykgen design; regenerate the directory with ykgen generate")
+    prec = have.get("precision")
+    if prec not in ("float32", "float64"):
+        raise YkgenError(f"'{js}' names no precision")
+    _, fresh = serialize(prec)
+    doc["hash"] = {"directory": have.get("hash"), "design": fresh}
+    if have.get("hash") != fresh:
+        doc["ok"] = False
+        print(f"design hash mismatch: {js} has {have.get('hash')}, the design gives {fresh}")
+    diffs = diff_dir(render(prec), directory)
+    doc["files"] = diffs
+    for line in diffs:
+        doc["ok"] = False
+        print(line)
+    return prec
+
+
 def diff_dir(fresh, directory):
     """Files of ``directory`` that differ from the freshly rendered ``fresh`` ({name: text}):
     a list of 'file:line: ...' strings."""

@@ -1,5 +1,4 @@
 """The ykgen commands on a platform design (plant.example = "hexapod")."""
-import json
 from pathlib import Path
 
 
@@ -80,30 +79,8 @@ def verify(args, pd, write_json):
     try:
         if args.against:
             directory = Path(args.against)
-            js = directory / f"{pd.name}.json"
-            if not directory.is_dir():
-                raise YkgenError(f"--against '{directory}': no such directory")
-            if not js.is_file():
-                raise YkgenError(f"'{directory}' holds no {pd.name}.json file: not a directory generated for "
-                                 f"design '{pd.name}'")
-            try:
-                have = json.loads(js.read_text(encoding="utf-8"))
-                prec = have["precision"]
-            except (ValueError, OSError, KeyError, TypeError) as e:
-                raise YkgenError(f"'{js}' is not a serialized ykgen platform ({e.__class__.__name__}); regenerate the "
-                                 "directory with ykgen generate") from None
-            if prec not in ("float32", "float64"):
-                raise YkgenError(f"'{js}' names no precision")
-            doc["precision"] = prec
-            _, fresh = codegen.serialize(pd, prec)
-            if have.get("hash") != fresh:
-                doc["ok"] = False
-                print(f"design hash mismatch: {js} has {have.get('hash')}, the design gives {fresh}")
-            diffs = ver.diff_dir(codegen.render(pd, prec), directory)
-            doc["files"] = diffs
-            for line in diffs:
-                doc["ok"] = False
-                print(line)
+            doc["precision"] = prec = ver.check_against(directory, pd.name, lambda p: codegen.serialize(pd, p),
+                                                        lambda p: codegen.render(pd, p), doc)
         else:
             tmp = tempfile.mkdtemp(prefix="ykgen-gen-")
             directory = Path(tmp) / "out"
