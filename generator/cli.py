@@ -439,6 +439,8 @@ PREFIX_HELP = ("the C prefix of every generated name and file (default: the desi
 
 DESIGN_HELP = "a design file (.toml) or a built-in example's name (default: strut; see ykgen examples)"
 PRECISION_HELP = "the working type (default: the design file's precision, else float32)"
+#: q31 is the fixed-point precision (docs/fixed-point.md)
+ALL_PRECISIONS = ("float32", "float64", "q31")
 SCENARIO_HELP = ("scenario name (repeatable; default: case1, case2 and the design's own; \"faults\": every "
                  "fault scenario)")
 
@@ -473,7 +475,7 @@ def build_parser():
     s = _command(sub, "design", cmd_design, "print the design: poles, theta*, sensitivity peaks, robustness")
     _design_args(s)
     s = _command(sub, "simulate", cmd_simulate, "simulate scenarios in closed loop and print the metrics")
-    _design_args(s)
+    _design_args(s, ALL_PRECISIONS)
     s.add_argument("--scenario", action="append", help=SCENARIO_HELP)
     s.add_argument("--true-plant", metavar="DESIGN",
                    help="simulate on this design's plant (a built-in name or a design file) instead of the "
@@ -493,12 +495,12 @@ def build_parser():
     s.add_argument("--plot", metavar="FILE", help="also plot the map to FILE (a new .png)")
     _json_arg(s, "the map")
     g = _command(sub, "generate", cmd_generate, "emit the C99 regulator (NAME.h, NAME.c, ykrt.h, NAME.json, ...)")
-    _design_args(g, prefix=True)
+    _design_args(g, ALL_PRECISIONS, prefix=True)
     g.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output directory: new, empty, or an unchanged earlier output of ykgen generate "
                         "(replaced whole; docs/generate.md)")
     v = _command(sub, "verify", cmd_verify, "compile the emitted C and compare it with the reference, bit for bit")
-    _design_args(v, ("float32", "float64", "both"), prefix=True)
+    _design_args(v, ALL_PRECISIONS + ("both",), prefix=True)
     v.add_argument("--against", metavar="DIR", help="check this generated directory (its hash, its files, its "
                                                     "code) instead of a fresh one")
     v.add_argument("--scenario", action="append", help=SCENARIO_HELP)
@@ -531,7 +533,7 @@ def build_parser():
                     "scenario's fault and one second after it kept (default: all)")
     _json_arg(g2, "the table")
     z = _command(sub, "size", cmd_size, "cross-compile, emulate and size the regulator on target cores")
-    _design_args(z, prefix=True)
+    _design_args(z, ALL_PRECISIONS, prefix=True)
     z.add_argument("--target", action="append", metavar="TARGET",
                    help=f"a target profile (repeatable; default: cortex-m4f; one of {', '.join(PROFILES)})")
     z.add_argument("--list-targets", action="store_true", help="list the target profiles and exit")

@@ -242,7 +242,7 @@ def _dofs(v, key):
 SCHEMA = {
     "": {
         "name": (_prefix, "ykgen_reg"),
-        "precision": (_choice("float32", "float64"), "float32"),
+        "precision": (_choice("float32", "float64", "q31"), "float32"),
     },
     "plant": {
         "example": (_choice("strut", "gipsa", "hexapod"), None),

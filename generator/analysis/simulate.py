@@ -352,14 +352,23 @@ def _sensor_fault(sensor, k, y, held, adc_fs):
     return y, faulty
 
 
+def new_regulator(design, precision=None):
+    """A fresh reference of the design in ``precision`` (the integer one for q31)."""
+    precision = precision or design.precision
+    if precision == "q31":
+        from ..codegen import fixed
+        return fixed.regulator(design)
+    from ..design.assembly import coefficients
+    return Regulator(coefficients(design), precision)
+
+
 def run(design, sc, precision=None, record_states=False, on_sample=None, regulator=None):
     """Simulate the scenario with the regulator on and off; returns a Run with metrics.
     ``on_sample(k, y, reg)``, if given, is called after each update with the measurement the
     regulator consumed (after the ADC), e.g. to run a compiled regulator in lockstep.
     ``regulator``: a fresh reference Regulator to use (default: one built from the design)."""
     precision = precision or design.precision
-    from ..design.assembly import coefficients
-    reg = regulator if regulator is not None else Regulator(coefficients(design), precision)
+    reg = regulator if regulator is not None else new_regulator(design, precision)
     wd, noise, sensor, G = _inputs(design, sc)
     n = wd.shape[0]
     held = 0.0
@@ -410,7 +419,7 @@ def run_many(design, scenarios, precision=None):
     from ..design.assembly import coefficients
     precision = precision or design.precision
     R = len(scenarios)
-    if R == 1 or design.supervisor is not None:
+    if R == 1 or design.supervisor is not None or precision == "q31":
         return [run(design, sc, precision) for sc in scenarios]
     ins = [_inputs(design, sc) for sc in scenarios]
     n = ins[0][0].shape[0]

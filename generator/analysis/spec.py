@@ -8,8 +8,6 @@ import numpy as np
 
 from . import simulate as S
 from ..design import youla
-from ..design.assembly import coefficients
-from ..codegen.reference import Regulator
 
 SUPPRESSION_DB = 40.0
 AMPLIFICATION_LIMIT_DB = {1: 6.0, 2: 7.0, 3: 9.0}
@@ -47,7 +45,7 @@ def run(design, segments, segment_s=SEGMENT_S, precision=None, frequency_scale=1
     fs = design.plant.fs
     total = int(round(sc.segment_s * fs)) * len(sc.segments)
     n = int(round(min(STABLE_WINDOW_S, segment_s / 2) * fs))
-    reg = make_regulator() if make_regulator else Regulator(coefficients(design), precision or design.precision)
+    reg = make_regulator() if make_regulator else S.new_regulator(design, precision or design.precision)
     # the regulator's own count of clipped commands, read where the window starts: the
     # command the plant gets has been through the DAC, which may clip lower
     mark = {}

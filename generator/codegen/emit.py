@@ -76,6 +76,9 @@ def _tolist(x):
 def serialize(design, precision=None):
     """The serialized design (a dict) and its hash."""
     precision = precision or design.precision
+    if precision == "q31":
+        from . import emit_q31, fixed
+        return emit_q31.serialize(design, fixed.plan(design), serialize(design, "float64")[0])
     c = rounded(coefficients(design), precision)
     doc = {
         "ykgen": __version__, "name": design.name, "precision": precision,
@@ -161,9 +164,18 @@ def _linear_part(prefix, part, state, n_macro, inputs, precision, arrays, name):
 def render(design, precision=None):
     """{filename: text} of everything ``generate`` writes."""
     precision = precision or design.precision
-    doc, h = serialize(design, precision)
+    q31 = precision == "q31"
+    if q31:
+        from . import emit_q31, fixed
+        P = fixed.plan(design)
+        doc, h = serialize(design, "q31")
+        # the header's descriptive limits stay decimal literals (float32 spelling)
+        precision = "float32"
+    else:
+        doc, h = serialize(design, precision)
     c = doc["coefficients"]
-    check_precision(design, c, precision)
+    if not q31:
+        check_precision(design, c, precision)
     name, NAME = design.name, design.name.upper()
     real = "float" if precision == "float32" else "double"
     arrays = []
@@ -210,7 +222,7 @@ def render(design, precision=None):
         arrays.append(_arr("reg_targets", c["reg_targets"], precision))
     N, NT, NF = len(c["obs_C"]), len(c["t12_C"]), len(c["fz_C"])
     ctx = dict(name=name, NAME=NAME, version=__version__, hash=h, plant=design.plant.name,
-               fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision=precision,
+               fs=f"{design.plant.fs:g}", fs_literal=f"{design.plant.fs:.17g}", precision="q31" if q31 else precision,
                ylim_literal=literal(c["y_max"], precision), tlim_literal=literal(c["theta_max"], precision),
                ulim_literal=literal(c["u_max"], precision), units=doc["design"]["units"],
                period_literal=repr(float(design.plant.dt)),
@@ -221,17 +233,25 @@ def render(design, precision=None):
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
                tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
                reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0, sv=bool(sv),
-               sv_window=int(sv["window"]) if sv else 0, sv_dwell_s=(f"{sv['dwell_windows'] * sv['window'] * design.plant.dt:g}" if sv else "0"))
+               sv_window=int(sv["window"]) if sv else 0, sv_dwell_s=(f"{sv['dwell_windows'] * sv['window'] * design.plant.dt:g}" if sv else "0"),
+               q31=False, q={})
+    runtime = RUNTIME_FILES
+    source = "source.c.j2"
+    mem = memory(ctx, arrays, consts)
+    if q31:
+        ctx.update(emit_q31.context(design, P, NAME, name), real="int32_t")
+        runtime, source = ("ykrt_q31.h",), "source_q31.c.j2"
+        mem = emit_q31.memory(ctx, ctx["arrays"], ctx["consts"])
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False, finalize=_inert)
     files = {
         f"{name}.h": env.get_template("header.h.j2").render(**ctx),
-        f"{name}.c": env.get_template("source.c.j2").render(**ctx),
+        f"{name}.c": env.get_template(source).render(**ctx),
         f"{name}.json": json.dumps(dict(doc, hash=h), indent=1, sort_keys=True) + "\n",
         f"{name}.cmake": env.get_template("cmake.j2").render(**ctx),
-        "README.md": env.get_template("readme.md.j2").render(**ctx, flops=flop_count(c), **memory(ctx, arrays, consts)),
+        "README.md": env.get_template("readme.md.j2").render(**ctx, flops=flop_count(c), **mem),
     }
-    for f in RUNTIME_FILES:
+    for f in runtime:
         files[f] = resources.files("ykgen.c_runtime").joinpath(f).read_text()
     return files
 

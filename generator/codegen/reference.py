@@ -238,6 +238,8 @@ class Regulator:
         self.bank_v = Bank(self.bank_c, t)
         self.reset_adaptation()
         self.eps = t(0.0)
+        # the last values of these intermediates, read by the range analysis
+        self.fx = self.v = self.c = self.et = t(0.0)
         self.vf_s = self.vf_s0
         self.status = 0
         self.n_invalid = 0
@@ -286,6 +288,7 @@ class Regulator:
         psi = self.bank_r.output(self.r)
         self.yq = seq_dot(self.theta, psi)
         fx = seq_dot(self.obs_F, self.xh)
+        self.fx = fx
         u_raw = fx + self.yq
         if u_raw > self.u_max or u_raw < -self.u_max:
             self.status |= STATUS_SATURATED
@@ -408,6 +411,7 @@ class Regulator:
         v = seq_dot(self.t12_C, self.xv)
         c = seq_dot(self.t12_C, self.xc)
         phi = -self.bank_v.output(v)
+        self.v, self.c = v, c
         if self.sv:
             # the supervisor's window sums: the residual, and y - c, the residual the model says
             # the central loop alone would give (c = T12 y_Q)
@@ -430,6 +434,7 @@ class Regulator:
             if self.reg_period:
                 self.phase = self.phase + 1 if self.phase + 1 < self.reg_period * self.n_q else 0
             et = e0 - seq_dot(self.theta, phi)
+            self.et = et
             inv_lambda = self.inv_lambda
             if self.vf:
                 # variable forgetting: the residual's short-term power (vf_s, updated on every

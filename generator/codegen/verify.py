@@ -34,9 +34,27 @@ def _dims(header_text, NAME):
         if not m:
             raise YkgenError(f"{NAME}.h: no {NAME}_{k}; not a ykgen header")
         d[k] = int(m.group(1))
-    m = re.search(r"typedef (float|double) \w+_real_t;", header_text)
+    m = re.search(r"typedef (float|double|int32_t) \w+_real_t;", header_text)
+    if not m:
+        raise YkgenError(f"{NAME}.h: no working type; not a ykgen header")
     d["real"] = m.group(1)
+    if d["real"] == "int32_t":
+        for k in ("Y", "U", "THETA"):
+            m = re.search(rf"#define {NAME}_{k}_FRAC_BITS (\d+)", header_text)
+            if not m:
+                raise YkgenError(f"{NAME}.h: no {NAME}_{k}_FRAC_BITS; not a ykgen q31 header")
+            d["F_" + k.lower()] = int(m.group(1))
     return d
+
+
+#: the C type of each precision's words
+C_TYPES = {"float32": "float", "float64": "double", "q31": "int32_t"}
+#: numpy's
+NP_TYPES = {"float32": np.float32, "float64": np.float64, "q31": np.int32}
+
+
+def precision_of(real):
+    return {v: k for k, v in C_TYPES.items()}[real]
 
 
 def build(directory, name):
@@ -62,6 +80,7 @@ typedef struct {{
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
     uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
     uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over; uint32_t sv_skip; uint32_t sv_pending; uint32_t sv_rail;
+    {"uint32_t n_qsat;" if R == "int32_t" else ""}
 }} {name}_t;
 void {name}_init({name}_t *s);
 {R} {name}_output(const {name}_t *s);
@@ -99,18 +118,22 @@ class CRegulator:
     def __init__(self, ffi, lib, dm, name, precision, delay_len=0):
         self.ffi, self.lib, self.dm, self.name = ffi, lib, dm, name
         self.delay_len = delay_len
-        self.t = DTYPES[precision]
+        self.t = NP_TYPES[precision]
+        self.q31 = precision == "q31"
         self.s = ffi.new(f"{name}_t *")
         getattr(lib, f"{name}_init")(self.s)
         self._update = getattr(lib, f"{name}_update")
         self._output = getattr(lib, f"{name}_output")
 
     def output(self):
+        if self.q31:
+            return self._output(self.s) * 2.0 ** -self.dm["F_u"]
         return self.t(self._output(self.s))
 
     @property
     def theta(self):
-        return np.frombuffer(self.ffi.buffer(self.s.theta), self.t).copy()
+        th = np.frombuffer(self.ffi.buffer(self.s.theta), self.t).copy()
+        return th * 2.0 ** -self.dm["F_theta"] if self.q31 else th
 
     @property
     def status(self):
@@ -129,14 +152,19 @@ class CRegulator:
         return int(self.s.sv_level)
 
     def update(self, y):
-        self._update(self.s, float(y))
+        if self.q31:
+            from .fixed import word_of
+            self._update(self.s, word_of(y, self.dm["F_y"]))
+        else:
+            self._update(self.s, float(y))
 
     def raw_state(self, nbytes):
         """(the real-typed fields as one array, (head_r, head_v), status)."""
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending, s.sv_rail))
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending, s.sv_rail)
+                + ((s.n_qsat,) if self.q31 else ()))
 
     def set_adaptation(self, on):
         getattr(self.lib, f"{self.name}_set_adaptation")(self.s, 1 if on else 0)
@@ -196,6 +224,8 @@ def _hexbits(x):
     x = np.asarray(x)
     if x.dtype == np.uint32:
         return f"0x{int(x):08x}"
+    if x.dtype == np.int32:
+        return f"{int(x)} (0x{int(x.view(np.uint32)):08x})"
     w = 8 if x.dtype == np.float32 else 16
     return f"0x{int(x.view(np.uint32 if x.dtype == np.float32 else np.uint64)):0{w}x} ({float(x):.9g})"
 
@@ -235,6 +265,12 @@ def ref_row(ref, sizes, t):
     return np.concatenate(parts), ref.status_fields()
 
 
+def _ref_row(ref, sizes, t):
+    if hasattr(ref, "row"):
+        return ref.row(sizes, LAYOUT)
+    return ref_row(ref, sizes, t)
+
+
 class Lockstep:
     """Compares the C regulator with the reference after init and after every update: all
     real-typed state as one vector of bits, and the status word."""
@@ -246,7 +282,7 @@ class Lockstep:
         self.offsets = np.cumsum([0] + [sizes[k] for k in LAYOUT])
         self.m = int(self.offsets[-1])
         self.t = creg.t
-        self.itype = np.uint32 if self.t == np.float32 else np.uint64
+        self.itype = np.uint64 if self.t == np.float64 else np.uint32
         self.nbytes = self.m * np.dtype(self.t).itemsize
         dl = creg.delay_len
         if dl:
@@ -259,7 +295,7 @@ class Lockstep:
         self.check(-1)
 
     def _ref_vector(self):
-        return ref_row(self.ref, self.sizes, self.t)
+        return _ref_row(self.ref, self.sizes, self.t)
 
     def _c_vector(self):
         vec, heads, status = self.c.raw_state(self.nbytes)
@@ -276,7 +312,7 @@ class Lockstep:
         ia, ib = rv.view(self.itype), cv.view(self.itype)
         self.values += self.m + 1
         if not np.array_equal(ia, ib):
-            same = (ia == ib) | (np.isnan(rv) & np.isnan(cv))
+            same = (ia == ib) if self.t == np.int32 else (ia == ib) | (np.isnan(rv) & np.isnan(cv))
             if not same.all():
                 i = int(np.argmin(same))
                 j = int(np.searchsorted(self.offsets, i, side="right") - 1)
@@ -286,7 +322,7 @@ class Lockstep:
                 return False
         if not np.array_equal(rstat, cstat):
             j = int(np.argmax(rstat != cstat))
-            f = STATUS_FIELDS[j]
+            f = (STATUS_FIELDS + ("n_qsat",))[j]
             self.report.mismatch = Mismatch(self.run, k, f, 0, _hexbits(rstat[j]), _hexbits(cstat[j]))
             return False
         return True
@@ -308,16 +344,22 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
     from ..analysis import simulate as sim
     from ..design.assembly import coefficients
     ffi, lib, dm = build(directory, design.name)
-    if dm["real"] != ("float" if precision == "float32" else "double"):
-        raise YkgenError(f"'{directory}' holds {dm['real']} code, not {precision}")
+    if dm["real"] != C_TYPES[precision]:
+        raise YkgenError(f"'{directory}' holds {precision_of(dm['real'])} code, not {precision}")
     coeffs = coefficients(design)
+
+    def reference():
+        if precision == "q31":
+            from .fixed import regulator
+            return regulator(design)
+        return Regulator(coeffs, precision)
     b = coeffs["basis"]
     delay_len = delay_length(b)
     rep = Report(precision)
     for name in scenarios:
         sc = sim.scenario(design, name)
         creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
-        ref = Regulator(coeffs, precision)
+        ref = reference()
         ls = Lockstep(creg, ref, rep, f"scenario {name}")
         if sc.faults:
             sim.fault_run(design, sc, precision, on_sample=ls.step, regulator=ref)
@@ -330,7 +372,7 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
             return rep
     rng = np.random.default_rng(seed)
     for i in range(random_runs):
-        ref = Regulator(coeffs, precision)
+        ref = reference()
         creg = CRegulator(ffi, lib, dm, design.name, precision, delay_len)
         ls = Lockstep(creg, ref, rep, f"random sequence {i}")
         ys, actions = random_sequence(rng, random_samples, coeffs)
@@ -343,7 +385,7 @@ def verify_dir(design, directory, precision, scenarios=("case1", "case2"), rando
                 creg.set_adaptation(True)
                 ref.reset_adaptation()
                 creg.reset_adaptation()
-            ref.update(DTYPES[precision](y))
+            ref.update(y if precision == "q31" else DTYPES[precision](y))
             ls.step(k, y, ref)
             if not rep.ok:
                 break
@@ -399,7 +441,7 @@ def check_against(directory, name, serialize, render, doc):
     if not isinstance(have, dict):
         raise YkgenError(f"'{js}' is not a serialized ykgen design; regenerate the directory with ykgen generate")
     prec = have.get("precision")
-    if prec not in ("float32", "float64"):
+    if prec not in ("float32", "float64", "q31"):
         raise YkgenError(f"'{js}' names no precision")
     _, fresh = serialize(prec)
     doc["hash"] = {"directory": have.get("hash"), "design": fresh}

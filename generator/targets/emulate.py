@@ -207,7 +207,7 @@ class Emulator:
         return self.count, self.cycles
 
     def write_real(self, name, value, precision):
-        fmt = "<f" if precision == "float32" else "<d"
+        fmt = {"float32": "<f", "float64": "<d", "q31": "<i"}[precision]
         self.uc.mem_write(self.addr(name), struct.pack(fmt, value))
 
     def read(self, name, nbytes, offset=0):
@@ -247,7 +247,8 @@ class TargetRegulator:
 
     def __init__(self, emu, name, precision, dm, delay_len):
         self.emu, self.name, self.precision = emu, name, precision
-        self.t = np.float32 if precision == "float32" else np.float64
+        self.t = {"float32": np.float32, "float64": np.float64, "q31": np.int32}[precision]
+        self.q31 = precision == "q31"
         self.dm, self.delay_len = dm, delay_len
         self.update_counts, self.update_cycles = [], []
         self.output_counts, self.output_cycles = [], []
@@ -258,17 +259,22 @@ class TargetRegulator:
         n, c = self.emu.call("ykh_output")
         self.output_counts.append(n)
         self.output_cycles.append(c)
-        return np.frombuffer(self.emu.read("ykh_out", np.dtype(self.t).itemsize), self.t)[0]
+        u = np.frombuffer(self.emu.read("ykh_out", np.dtype(self.t).itemsize), self.t)[0]
+        return int(u) * 2.0 ** -self.dm["F_u"] if self.q31 else u
 
     def update(self, y):
-        self.emu.write_real("ykh_in", float(y), self.precision)
+        if self.q31:
+            from ..codegen.fixed import word_of
+            self.emu.write_real("ykh_in", word_of(y, self.dm["F_y"]), self.precision)
+        else:
+            self.emu.write_real("ykh_in", float(y), self.precision)
         n, c = self.emu.call("ykh_update")
         self.update_counts.append(n)
         self.update_cycles.append(c)
         self.output()  # the firmware reads the prepared command every sample
 
     def raw_state(self, nbytes):
-        raw = self.emu.read("ykh_state", nbytes + INT_BYTES)
+        raw = self.emu.read("ykh_state", nbytes + INT_BYTES + (4 if self.q31 else 0))
         vec = np.frombuffer(raw[:nbytes], self.t)
-        ints = struct.unpack_from("<iiIi" + "I" * 17, raw, nbytes)
+        ints = struct.unpack_from("<iiIi" + "I" * (18 if self.q31 else 17), raw, nbytes)
         return vec, ints[:2], ints[2:3] + ints[4:]

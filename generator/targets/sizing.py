@@ -10,7 +10,6 @@ import numpy as np
 from ..codegen import emit, verify
 from ..design.assembly import coefficients
 from ..analysis import simulate as sim
-from ..codegen.reference import Regulator
 from .profiles import build_image, profile
 from ..codegen.verify import Lockstep, Report, _dims
 
@@ -156,13 +155,18 @@ def size_target(design, target, clock_hz=None, scenario="case1", seconds=2.0, to
     p = profile(target)
     clock_hz = clock_hz or p.clock_hz
     d = design
+    # the profile's precision (what the core runs in hardware or software), unless the design
+    # asks for the fixed-point one, which runs on every core
+    if d.precision == "q31":
+        p = copy.copy(p)
+        p.precision = "q31"
     if d.precision != p.precision:
         d = copy.copy(design)
         d.precision = p.precision
     with tempfile.TemporaryDirectory(prefix="ykgen-size-") as tmp:
         treg, emu, files, dm, elf = _emulated(d, p, toolchain, tmp)
         c = json.loads(files[f"{d.name}.json"])["coefficients"]
-        ref = Regulator(coefficients(d), p.precision)
+        ref = sim.new_regulator(d, p.precision)
         rep = Report(p.precision)
         ls = Lockstep(treg, ref, rep, f"scenario {scenario} on {target}")
         sc = sim.shortened(sim.scenario(d, scenario), seconds)

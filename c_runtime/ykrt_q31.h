@@ -1,0 +1,328 @@
+/*
+ * ykrt_q31.h: the fixed-point runtime of ykgen regulators (C99, no heap, no recursion, no libm,
+ * no floating point).
+ *
+ * Words are int32_t, each signal and coefficient array with its own binary point (the
+ * generated NAME.c says which). Products and sums are int64_t and exact: the generator
+ * chooses every coefficient's format with guard bits so that no sum can overflow 64 bits,
+ * so their order is free. The only roundings are the right shifts that store a sum in a word,
+ * ykq_rnd (round half up), and every such store saturates at +/-(2^31 - 1) and counts the
+ * saturation. The Python reference (generator/codegen/fixed.py) performs the same integer
+ * operations, so the bits agree on every core whatever the compiler flags.
+ *
+ * The one thing C99 leaves to the implementation here is the right shift of a negative
+ * value: every compiler ykgen supports (gcc, clang, and the cross compilers of its targets)
+ * shifts arithmetically; the check below refuses one that does not.
+ */
+#ifndef YKRT_Q31_H
+#define YKRT_Q31_H
+
+#include <stdint.h>
+
+typedef char ykq_arithmetic_shift_check[((-1 >> 1) == -1 && ((int64_t)-3 >> 1) == -2) ? 1 : -1];
+
+#define YKQ_WMAX ((int64_t)2147483647)
+
+#if defined(__clang__)
+#define YKQ_UNROLL _Pragma("clang loop unroll(full)")
+#elif defined(__GNUC__) && __GNUC__ >= 8
+#define YKQ_UNROLL _Pragma("GCC unroll 64")
+#else
+#define YKQ_UNROLL
+#endif
+
+/* a / 2^s rounded half up for s > 0; a 2^-s for s <= 0 (s is a constant at every call). */
+static inline int64_t ykq_rnd(int64_t a, int s)
+{
+    if (s > 0) {
+        return (a + ((int64_t)1 << (s - 1))) >> s;
+    }
+    if (s < 0) {
+        return a * ((int64_t)1 << -s);
+    }
+    return a;
+}
+
+/* Saturate to +/-lim, counting each clip in *n. */
+static inline int32_t ykq_sat_to(int64_t a, int64_t lim, uint32_t *n)
+{
+    if (a > lim) {
+        ++*n;
+        return (int32_t)lim;
+    }
+    if (a < -lim) {
+        ++*n;
+        return (int32_t)-lim;
+    }
+    return (int32_t)a;
+}
+
+static inline int32_t ykq_sat(int64_t a, uint32_t *n)
+{
+    return ykq_sat_to(a, YKQ_WMAX, n);
+}
+
+/* a[0] x[0] + ... + a[n-1] x[n-1], exact in 64 bits. */
+static inline int64_t ykq_dot(int n, const int32_t *a, const int32_t *x)
+{
+    int64_t acc = 0;
+    int i;
+    for (i = 0; i < n; ++i) {
+        acc += (int64_t)a[i] * x[i];
+    }
+    return acc;
+}
+
+/*
+ * In place: x <- A x + b1 s1 + b2 s2 (b2 may be null), A in the modal form (np pairs
+ * [[s, w], [-w, s]], nr real poles, one dense nd x nd block), every row one exact sum rounded
+ * once by fa bits to x's format. tmp: nd sums.
+ */
+static void ykq_modal_step(int np, int nr, int nd, const int32_t *re, const int32_t *im,
+                           const int32_t *real, const int32_t *dense, int32_t *x,
+                           const int32_t *b1, int32_t s1, const int32_t *b2, int32_t s2, int fa,
+                           int64_t *tmp, uint32_t *nsat)
+{
+    int i, j;
+    for (i = 0; i < np; ++i) {
+        const int64_t xe = x[2 * i];
+        const int64_t xo = x[2 * i + 1];
+        int64_t ne = re[i] * xe + im[i] * xo + (int64_t)b1[2 * i] * s1;
+        int64_t no = re[i] * xo - im[i] * xe + (int64_t)b1[2 * i + 1] * s1;
+        if (b2) {
+            ne += (int64_t)b2[2 * i] * s2;
+            no += (int64_t)b2[2 * i + 1] * s2;
+        }
+        x[2 * i] = ykq_sat(ykq_rnd(ne, fa), nsat);
+        x[2 * i + 1] = ykq_sat(ykq_rnd(no, fa), nsat);
+    }
+    for (i = 2 * np; i < 2 * np + nr; ++i) {
+        int64_t v = (int64_t)real[i - 2 * np] * x[i] + (int64_t)b1[i] * s1;
+        if (b2) {
+            v += (int64_t)b2[i] * s2;
+        }
+        x[i] = ykq_sat(ykq_rnd(v, fa), nsat);
+    }
+    if (nd > 0) {
+        const int k = 2 * np + nr;
+        for (i = 0; i < nd; ++i) {
+            int64_t v = (int64_t)b1[k + i] * s1;
+            for (j = 0; j < nd; ++j) {
+                v += (int64_t)dense[i * nd + j] * x[k + j];
+            }
+            if (b2) {
+                v += (int64_t)b2[k + i] * s2;
+            }
+            tmp[i] = v;
+        }
+        for (i = 0; i < nd; ++i) {
+            x[k + i] = ykq_sat(ykq_rnd(tmp[i], fa), nsat);
+        }
+    }
+}
+
+#ifdef YKRT_DENSE
+/* In place: x <- A x + b1 s1 (+ b2 s2) for a dense row-major n x n A; tmp: n sums. */
+static void ykq_dense_step(int n, const int32_t *A, int32_t *x, const int32_t *b1, int32_t s1,
+                           const int32_t *b2, int32_t s2, int fa, int64_t *tmp, uint32_t *nsat)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        int64_t v = ykq_dot(n, A + i * n, x) + (int64_t)b1[i] * s1;
+        if (b2) {
+            v += (int64_t)b2[i] * s2;
+        }
+        tmp[i] = v;
+    }
+    for (i = 0; i < n; ++i) {
+        x[i] = ykq_sat(ykq_rnd(tmp[i], fa), nsat);
+    }
+}
+#endif /* YKRT_DENSE */
+
+#ifdef YKRT_LAGUERRE
+/*
+ * Laguerre bank, output (states and outputs in one format, constants with fk fraction bits):
+ * p = a p_prev + r; psi_0 = g p; psi_q+1 = s_q - a psi_q. r comes in with `in_shift` more
+ * fraction bits than the bank's constants-times-states sum. Returns p.
+ */
+static int32_t ykq_laguerre_out(int nq, int32_t a, int32_t g, int fk, const int32_t *state,
+                                int32_t r, int in_shift, int32_t *psi, uint32_t *nsat)
+{
+    const int32_t p = ykq_sat(ykq_rnd((int64_t)a * state[0] + ykq_rnd(r, in_shift), fk), nsat);
+    int q;
+    psi[0] = ykq_sat(ykq_rnd((int64_t)g * p, fk), nsat);
+    for (q = 0; q + 1 < nq; ++q) {
+        psi[q + 1] = ykq_sat(ykq_rnd((int64_t)state[1 + q] * ((int64_t)1 << fk) - (int64_t)a * psi[q], fk), nsat);
+    }
+    return p;
+}
+
+/* Laguerre bank, advance: p_prev = p; s_q = a s_q + c psi_q. */
+static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int fk, int32_t p, const int32_t *psi,
+                             int32_t *state, uint32_t *nsat)
+{
+    int q;
+    state[0] = p;
+    for (q = 0; q + 1 < nq; ++q) {
+        state[1 + q] = ykq_sat(ykq_rnd((int64_t)a * state[1 + q] + (int64_t)c * psi[q], fk), nsat);
+    }
+}
+#endif /* YKRT_LAGUERRE */
+
+#ifdef YKRT_KAUTZ
+/*
+ * Kautz bank, output: the float runtime's sections (ykrt.h) on words, each sum exact and
+ * rounded once by fk bits:
+ *   aw = a1 w1;  w = s - aw + c w2;  t = w - b w1;  psi_2k = g0 t, psi_2k+1 = g1 w1;
+ *   s = mc w + aw + w2.
+ * r comes in with `in_shift` more fraction bits than the bank's format.
+ */
+static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, int32_t g0,
+                          int32_t g1, int fk, int32_t *state, int32_t r, int in_shift,
+                          int32_t *psi, uint32_t *nsat)
+{
+    const int nk = nq / 2;
+    const int64_t one = (int64_t)1 << fk;
+    int32_t s = ykq_sat(ykq_rnd(r, in_shift), nsat);
+    int k;
+    for (k = 0; k < nk; ++k) {
+        const int32_t w1 = state[2 * k];
+        const int32_t w2 = state[2 * k + 1];
+        const int64_t aw = (int64_t)a1 * w1;
+        const int32_t w = ykq_sat(ykq_rnd(s * one - aw + (int64_t)c * w2, fk), nsat);
+        const int32_t t = ykq_sat(ykq_rnd(w * one - (int64_t)b * w1, fk), nsat);
+        state[2 * nk + k] = w;
+        psi[2 * k] = ykq_sat(ykq_rnd((int64_t)g0 * t, fk), nsat);
+        psi[2 * k + 1] = ykq_sat(ykq_rnd((int64_t)g1 * w1, fk), nsat);
+        s = ykq_sat(ykq_rnd((int64_t)mc * w + aw + w2 * one, fk), nsat);
+    }
+}
+
+/* Kautz bank, advance: w2 = w1, w1 = w in every section. */
+static void ykq_kautz_adv(int nq, int32_t *state)
+{
+    const int nk = nq / 2;
+    int k;
+    for (k = 0; k < nk; ++k) {
+        state[2 * k + 1] = state[2 * k];
+        state[2 * k] = state[2 * nk + k];
+    }
+}
+#endif /* YKRT_KAUTZ */
+
+#ifdef YKRT_DELAY
+/* Delay bank on a circular buffer (as ykrt.h): psi_0 = r, psi_q = logical[q spacing - 1]. */
+static void ykq_delay_out(int nq, int spacing, int len, const int32_t *buf, int head, int32_t r,
+                          int32_t *psi)
+{
+    int q;
+    psi[0] = r;
+    for (q = 1; q < nq; ++q) {
+        psi[q] = buf[(head + q * spacing - 1) % len];
+    }
+}
+
+static int ykq_delay_adv(int len, int32_t r, int32_t *buf, int head)
+{
+    if (len == 0) {
+        return 0;
+    }
+    head = (head + len - 1) % len;
+    buf[head] = r;
+    return head;
+}
+#endif /* YKRT_DELAY */
+
+/* Count leading zeros of a positive word (no builtin needed: a core without CLZ gets this). */
+static inline int ykq_clz(uint32_t v)
+{
+#if defined(__GNUC__) || defined(__clang__)
+    return __builtin_clz(v);
+#else
+    int n = 0;
+    while (!(v & 0x80000000u)) {
+        v <<= 1;
+        ++n;
+    }
+    return n;
+#endif
+}
+
+/*
+ * 1/b in Q1.30 for a word b >= 2^fb (b >= 1 in its format fb). YKQ_NEWTON: normalize b to
+ * m in [0.5, 1) (Q0.31), x0 = 48/17 - 32/17 m, three Newton steps x <- x (2 - m x) in Q2.29;
+ * else one 64-by-32-bit division, rounded to nearest.
+ */
+static inline int32_t ykq_recip(int32_t b, int fb)
+{
+#ifdef YKQ_NEWTON
+    const int n = ykq_clz((uint32_t)b);
+    const int64_t m = (int64_t)b << (n - 1);
+    int64_t x = (int64_t)YKQ_NEWTON_C1 - ykq_rnd((int64_t)YKQ_NEWTON_C2 * m, 31);
+    int it;
+    for (it = 0; it < 3; ++it) {
+        const int64_t t = ykq_rnd(m * x, 31);
+        x = ykq_rnd(x * (((int64_t)2 << 29) - t), 29);
+    }
+    return (int32_t)ykq_rnd(x, 29 + (32 - n - fb) - 30);
+#else
+    const int64_t num = (int64_t)1 << (fb + 30);
+    return (int32_t)((num + (b >> 1)) / b);
+#endif
+}
+
+#define YKQ_UIDX(i, j) ((j) * ((j) - 1) / 2 + (i))
+
+/*
+ * Bierman's U-D update on words (generator/codegen/fixed.py, QRegulator._ud, is the
+ * specification): per j, f_j = phi_j + sum U_ij phi_i, g_j = D_j f_j, beta' = beta + f_j g_j,
+ * inv' = 1/beta', D_j = min(D_j (beta inv') il, d_max), mu = -f_j inv, U_ij += k_i mu,
+ * k_i += U_ij(old) g_j, k_j = g_j; K = k inv_n. The formats' fraction bits are the
+ * arguments ff..fb; u_lim keeps U's words within the guard of the f sums.
+ */
+static void ykq_ud_update(int n, int32_t *U, int32_t *D, const int32_t *phi, int32_t il,
+                          int32_t d_max, int fu, int fphi, int ff, int fd, int fg, int fb,
+                          int32_t u_lim, int32_t *k, uint32_t *nsat)
+{
+    int32_t beta = (int32_t)1 << fb;
+    int32_t inv = (int32_t)1 << 30;
+    int i, j;
+    YKQ_UNROLL
+    for (j = 0; j < n; ++j) {
+        int64_t acc = (int64_t)phi[j] * ((int64_t)1 << fu);
+        int32_t fj, gj, beta_new, inv_new, mu;
+        int64_t ratio, d;
+        YKQ_UNROLL
+        for (i = 0; i < j; ++i) {
+            acc += (int64_t)U[YKQ_UIDX(i, j)] * phi[i];
+        }
+        fj = ykq_sat(ykq_rnd(acc, fu + fphi - ff), nsat);
+        gj = ykq_sat(ykq_rnd((int64_t)D[j] * fj, fd + ff - fg), nsat);
+        beta_new = ykq_sat((int64_t)beta + ykq_rnd((int64_t)fj * gj, ff + fg - fb), nsat);
+        if (beta_new < ((int32_t)1 << fb)) {
+            beta_new = (int32_t)1 << fb;
+        }
+        inv_new = ykq_recip(beta_new, fb);
+        ratio = ykq_rnd((int64_t)beta * inv_new, fb);
+        d = ykq_rnd((int64_t)D[j] * ratio, 30);
+        d = ykq_sat(ykq_rnd(d * il, 30), nsat);
+        D[j] = (d <= d_max) ? (int32_t)d : d_max;
+        mu = -ykq_sat(ykq_rnd((int64_t)fj * inv, 30), nsat);
+        YKQ_UNROLL
+        for (i = 0; i < j; ++i) {
+            const int32_t uij = U[YKQ_UIDX(i, j)];
+            U[YKQ_UIDX(i, j)] = ykq_sat_to((int64_t)uij + ykq_rnd((int64_t)k[i] * mu, fg + ff - fu), u_lim, nsat);
+            k[i] = ykq_sat((int64_t)k[i] + ykq_rnd((int64_t)uij * gj, fu), nsat);
+        }
+        k[j] = gj;
+        beta = beta_new;
+        inv = inv_new;
+    }
+    YKQ_UNROLL
+    for (j = 0; j < n; ++j) {
+        k[j] = ykq_sat(ykq_rnd((int64_t)k[j] * inv, 30), nsat);
+    }
+}
+
+#endif /* YKRT_Q31_H */
