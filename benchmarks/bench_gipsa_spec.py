@@ -79,7 +79,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("design", nargs="?", default="gipsa")
     ap.add_argument("--segment-seconds", type=float, default=spec.SEGMENT_S)
-    ap.add_argument("--precision", default="float32", choices=("float32", "float64"))
+    ap.add_argument("--precision", default="float32", choices=("float32", "float64", "q31"))
     ap.add_argument("--seed", type=int, help="simulation.seed (the noise realization)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-robustness", action="store_true", help="skip the perturbed-plant runs")

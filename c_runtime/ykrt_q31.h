@@ -23,12 +23,39 @@ typedef char ykq_arithmetic_shift_check[((-1 >> 1) == -1 && ((int64_t)-3 >> 1) =
 
 #define YKQ_WMAX ((int64_t)2147483647)
 
+/* The generated NAME.c defines the fraction bits of the linear parts' poles (YKQ_FA) and of
+   the basis bank's constants (YKQ_FK): one constant shift each. */
+#if !defined(YKQ_FA) || !defined(YKQ_FK)
+#error "define YKQ_FA and YKQ_FK before including ykrt_q31.h"
+#endif
+
 #if defined(__clang__)
 #define YKQ_UNROLL _Pragma("clang loop unroll(full)")
 #elif defined(__GNUC__) && __GNUC__ >= 8
 #define YKQ_UNROLL _Pragma("GCC unroll 64")
 #else
 #define YKQ_UNROLL
+#endif
+
+/* a 2^k for k >= 0, without the undefined left shift of a negative value. */
+#define YKQ_SHL(a, k) ((int64_t)((uint64_t)(int64_t)(a) << (k)))
+
+/* The exact product of two values that fit in 32 bits. ARMv6-M (Cortex-M0/M0+) has only a
+   32 x 32 -> 32 multiply, and the compiler's 64 x 64 multiply (__aeabi_lmul) costs about
+   40 cycles: four 16 x 16 partial products take a third of that. */
+#if defined(__ARM_ARCH_6M__) || defined(__ARM_ARCH_8M_BASE__)
+static inline int64_t ykq_mul32(int32_t a, int32_t b)
+{
+    const uint32_t al = (uint32_t)a & 0xFFFFu;
+    const uint32_t bl = (uint32_t)b & 0xFFFFu;
+    const int32_t ah = a >> 16;
+    const int32_t bh = b >> 16;
+    const int64_t mid = (int64_t)(ah * (int32_t)bl) + (int32_t)al * bh;
+    return (int64_t)(((uint64_t)(int64_t)(ah * bh) << 32) + ((uint64_t)mid << 16) + al * bl);
+}
+#define YKQ_MUL(a, b) ykq_mul32((int32_t)(a), (int32_t)(b))
+#else
+#define YKQ_MUL(a, b) ((int64_t)(int32_t)(a) * (int32_t)(b))
 #endif
 
 /* a / 2^s rounded half up for s > 0; a 2^-s for s <= 0 (s is a constant at every call). */
@@ -38,7 +65,7 @@ static inline int64_t ykq_rnd(int64_t a, int s)
         return (a + ((int64_t)1 << (s - 1))) >> s;
     }
     if (s < 0) {
-        return a * ((int64_t)1 << -s);
+        return YKQ_SHL(a, -s);
     }
     return a;
 }
@@ -57,9 +84,16 @@ static inline int32_t ykq_sat_to(int64_t a, int64_t lim, uint32_t *n)
     return (int32_t)a;
 }
 
+/* Saturate to +/-(2^31 - 1): the common case, a value that fits, costs one comparison of the
+   high word with the low word's sign on a 32-bit core. */
 static inline int32_t ykq_sat(int64_t a, uint32_t *n)
 {
-    return ykq_sat_to(a, YKQ_WMAX, n);
+    const int32_t lo = (int32_t)(uint32_t)(uint64_t)a;
+    if ((int32_t)((uint64_t)a >> 32) == (lo >> 31) && lo != INT32_MIN) {
+        return lo;
+    }
+    ++*n;
+    return (a > 0) ? (int32_t)YKQ_WMAX : (int32_t)-YKQ_WMAX;
 }
 
 /* a[0] x[0] + ... + a[n-1] x[n-1], exact in 64 bits. */
@@ -68,7 +102,7 @@ static inline int64_t ykq_dot(int n, const int32_t *a, const int32_t *x)
     int64_t acc = 0;
     int i;
     for (i = 0; i < n; ++i) {
-        acc += (int64_t)a[i] * x[i];
+        acc += YKQ_MUL(a[i], x[i]);
     }
     return acc;
 }
@@ -80,43 +114,43 @@ static inline int64_t ykq_dot(int n, const int32_t *a, const int32_t *x)
  */
 static void ykq_modal_step(int np, int nr, int nd, const int32_t *re, const int32_t *im,
                            const int32_t *real, const int32_t *dense, int32_t *x,
-                           const int32_t *b1, int32_t s1, const int32_t *b2, int32_t s2, int fa,
+                           const int32_t *b1, int32_t s1, const int32_t *b2, int32_t s2,
                            int64_t *tmp, uint32_t *nsat)
 {
     int i, j;
     for (i = 0; i < np; ++i) {
-        const int64_t xe = x[2 * i];
-        const int64_t xo = x[2 * i + 1];
-        int64_t ne = re[i] * xe + im[i] * xo + (int64_t)b1[2 * i] * s1;
-        int64_t no = re[i] * xo - im[i] * xe + (int64_t)b1[2 * i + 1] * s1;
+        const int32_t xe = x[2 * i];
+        const int32_t xo = x[2 * i + 1];
+        int64_t ne = YKQ_MUL(re[i], xe) + YKQ_MUL(im[i], xo) + YKQ_MUL(b1[2 * i], s1);
+        int64_t no = YKQ_MUL(re[i], xo) - YKQ_MUL(im[i], xe) + YKQ_MUL(b1[2 * i + 1], s1);
         if (b2) {
-            ne += (int64_t)b2[2 * i] * s2;
-            no += (int64_t)b2[2 * i + 1] * s2;
+            ne += YKQ_MUL(b2[2 * i], s2);
+            no += YKQ_MUL(b2[2 * i + 1], s2);
         }
-        x[2 * i] = ykq_sat(ykq_rnd(ne, fa), nsat);
-        x[2 * i + 1] = ykq_sat(ykq_rnd(no, fa), nsat);
+        x[2 * i] = ykq_sat(ykq_rnd(ne, YKQ_FA), nsat);
+        x[2 * i + 1] = ykq_sat(ykq_rnd(no, YKQ_FA), nsat);
     }
     for (i = 2 * np; i < 2 * np + nr; ++i) {
-        int64_t v = (int64_t)real[i - 2 * np] * x[i] + (int64_t)b1[i] * s1;
+        int64_t v = YKQ_MUL(real[i - 2 * np], x[i]) + YKQ_MUL(b1[i], s1);
         if (b2) {
-            v += (int64_t)b2[i] * s2;
+            v += YKQ_MUL(b2[i], s2);
         }
-        x[i] = ykq_sat(ykq_rnd(v, fa), nsat);
+        x[i] = ykq_sat(ykq_rnd(v, YKQ_FA), nsat);
     }
     if (nd > 0) {
         const int k = 2 * np + nr;
         for (i = 0; i < nd; ++i) {
-            int64_t v = (int64_t)b1[k + i] * s1;
+            int64_t v = YKQ_MUL(b1[k + i], s1);
             for (j = 0; j < nd; ++j) {
-                v += (int64_t)dense[i * nd + j] * x[k + j];
+                v += YKQ_MUL(dense[i * nd + j], x[k + j]);
             }
             if (b2) {
-                v += (int64_t)b2[k + i] * s2;
+                v += YKQ_MUL(b2[k + i], s2);
             }
             tmp[i] = v;
         }
         for (i = 0; i < nd; ++i) {
-            x[k + i] = ykq_sat(ykq_rnd(tmp[i], fa), nsat);
+            x[k + i] = ykq_sat(ykq_rnd(tmp[i], YKQ_FA), nsat);
         }
     }
 }
@@ -124,18 +158,18 @@ static void ykq_modal_step(int np, int nr, int nd, const int32_t *re, const int3
 #ifdef YKRT_DENSE
 /* In place: x <- A x + b1 s1 (+ b2 s2) for a dense row-major n x n A; tmp: n sums. */
 static void ykq_dense_step(int n, const int32_t *A, int32_t *x, const int32_t *b1, int32_t s1,
-                           const int32_t *b2, int32_t s2, int fa, int64_t *tmp, uint32_t *nsat)
+                           const int32_t *b2, int32_t s2, int64_t *tmp, uint32_t *nsat)
 {
     int i;
     for (i = 0; i < n; ++i) {
-        int64_t v = ykq_dot(n, A + i * n, x) + (int64_t)b1[i] * s1;
+        int64_t v = ykq_dot(n, A + i * n, x) + YKQ_MUL(b1[i], s1);
         if (b2) {
-            v += (int64_t)b2[i] * s2;
+            v += YKQ_MUL(b2[i], s2);
         }
         tmp[i] = v;
     }
     for (i = 0; i < n; ++i) {
-        x[i] = ykq_sat(ykq_rnd(tmp[i], fa), nsat);
+        x[i] = ykq_sat(ykq_rnd(tmp[i], YKQ_FA), nsat);
     }
 }
 #endif /* YKRT_DENSE */
@@ -146,26 +180,26 @@ static void ykq_dense_step(int n, const int32_t *A, int32_t *x, const int32_t *b
  * p = a p_prev + r; psi_0 = g p; psi_q+1 = s_q - a psi_q. r comes in with `in_shift` more
  * fraction bits than the bank's constants-times-states sum. Returns p.
  */
-static int32_t ykq_laguerre_out(int nq, int32_t a, int32_t g, int fk, const int32_t *state,
+static int32_t ykq_laguerre_out(int nq, int32_t a, int32_t g, const int32_t *state,
                                 int32_t r, int in_shift, int32_t *psi, uint32_t *nsat)
 {
-    const int32_t p = ykq_sat(ykq_rnd((int64_t)a * state[0] + ykq_rnd(r, in_shift), fk), nsat);
+    const int32_t p = ykq_sat(ykq_rnd(YKQ_MUL(a, state[0]) + ykq_rnd(r, in_shift), YKQ_FK), nsat);
     int q;
-    psi[0] = ykq_sat(ykq_rnd((int64_t)g * p, fk), nsat);
+    psi[0] = ykq_sat(ykq_rnd(YKQ_MUL(g, p), YKQ_FK), nsat);
     for (q = 0; q + 1 < nq; ++q) {
-        psi[q + 1] = ykq_sat(ykq_rnd((int64_t)state[1 + q] * ((int64_t)1 << fk) - (int64_t)a * psi[q], fk), nsat);
+        psi[q + 1] = ykq_sat(ykq_rnd(YKQ_SHL(state[1 + q], YKQ_FK) - YKQ_MUL(a, psi[q]), YKQ_FK), nsat);
     }
     return p;
 }
 
 /* Laguerre bank, advance: p_prev = p; s_q = a s_q + c psi_q. */
-static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int fk, int32_t p, const int32_t *psi,
+static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int32_t p, const int32_t *psi,
                              int32_t *state, uint32_t *nsat)
 {
     int q;
     state[0] = p;
     for (q = 0; q + 1 < nq; ++q) {
-        state[1 + q] = ykq_sat(ykq_rnd((int64_t)a * state[1 + q] + (int64_t)c * psi[q], fk), nsat);
+        state[1 + q] = ykq_sat(ykq_rnd(YKQ_MUL(a, state[1 + q]) + YKQ_MUL(c, psi[q]), YKQ_FK), nsat);
     }
 }
 #endif /* YKRT_LAGUERRE */
@@ -179,23 +213,22 @@ static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int fk, int32_t p, co
  * r comes in with `in_shift` more fraction bits than the bank's format.
  */
 static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, int32_t g0,
-                          int32_t g1, int fk, int32_t *state, int32_t r, int in_shift,
+                          int32_t g1, int32_t *state, int32_t r, int in_shift,
                           int32_t *psi, uint32_t *nsat)
 {
     const int nk = nq / 2;
-    const int64_t one = (int64_t)1 << fk;
     int32_t s = ykq_sat(ykq_rnd(r, in_shift), nsat);
     int k;
     for (k = 0; k < nk; ++k) {
         const int32_t w1 = state[2 * k];
         const int32_t w2 = state[2 * k + 1];
-        const int64_t aw = (int64_t)a1 * w1;
-        const int32_t w = ykq_sat(ykq_rnd(s * one - aw + (int64_t)c * w2, fk), nsat);
-        const int32_t t = ykq_sat(ykq_rnd(w * one - (int64_t)b * w1, fk), nsat);
+        const int64_t aw = YKQ_MUL(a1, w1);
+        const int32_t w = ykq_sat(ykq_rnd(YKQ_SHL(s, YKQ_FK) - aw + YKQ_MUL(c, w2), YKQ_FK), nsat);
+        const int32_t t = ykq_sat(ykq_rnd(YKQ_SHL(w, YKQ_FK) - YKQ_MUL(b, w1), YKQ_FK), nsat);
         state[2 * nk + k] = w;
-        psi[2 * k] = ykq_sat(ykq_rnd((int64_t)g0 * t, fk), nsat);
-        psi[2 * k + 1] = ykq_sat(ykq_rnd((int64_t)g1 * w1, fk), nsat);
-        s = ykq_sat(ykq_rnd((int64_t)mc * w + aw + w2 * one, fk), nsat);
+        psi[2 * k] = ykq_sat(ykq_rnd(YKQ_MUL(g0, t), YKQ_FK), nsat);
+        psi[2 * k + 1] = ykq_sat(ykq_rnd(YKQ_MUL(g1, w1), YKQ_FK), nsat);
+        s = ykq_sat(ykq_rnd(YKQ_MUL(mc, w) + aw + YKQ_SHL(w2, YKQ_FK), YKQ_FK), nsat);
     }
 }
 
@@ -258,12 +291,12 @@ static inline int32_t ykq_recip(int32_t b, int fb)
 {
 #ifdef YKQ_NEWTON
     const int n = ykq_clz((uint32_t)b);
-    const int64_t m = (int64_t)b << (n - 1);
-    int64_t x = (int64_t)YKQ_NEWTON_C1 - ykq_rnd((int64_t)YKQ_NEWTON_C2 * m, 31);
+    const int32_t m = (int32_t)((uint32_t)b << (n - 1));
+    int64_t x = (int64_t)YKQ_NEWTON_C1 - ykq_rnd(YKQ_MUL(YKQ_NEWTON_C2, m), 31);
     int it;
     for (it = 0; it < 3; ++it) {
-        const int64_t t = ykq_rnd(m * x, 31);
-        x = ykq_rnd(x * (((int64_t)2 << 29) - t), 29);
+        const int64_t t = ykq_rnd(YKQ_MUL(m, x), 31);
+        x = ykq_rnd(YKQ_MUL(x, ((int64_t)2 << 29) - t), 29);
     }
     return (int32_t)ykq_rnd(x, 29 + (32 - n - fb) - 30);
 #else
@@ -288,40 +321,36 @@ static void ykq_ud_update(int n, int32_t *U, int32_t *D, const int32_t *phi, int
     int32_t beta = (int32_t)1 << fb;
     int32_t inv = (int32_t)1 << 30;
     int i, j;
-    YKQ_UNROLL
     for (j = 0; j < n; ++j) {
-        int64_t acc = (int64_t)phi[j] * ((int64_t)1 << fu);
+        int64_t acc = YKQ_SHL(phi[j], fu);
         int32_t fj, gj, beta_new, inv_new, mu;
         int64_t ratio, d;
-        YKQ_UNROLL
         for (i = 0; i < j; ++i) {
-            acc += (int64_t)U[YKQ_UIDX(i, j)] * phi[i];
+            acc += YKQ_MUL(U[YKQ_UIDX(i, j)], phi[i]);
         }
         fj = ykq_sat(ykq_rnd(acc, fu + fphi - ff), nsat);
-        gj = ykq_sat(ykq_rnd((int64_t)D[j] * fj, fd + ff - fg), nsat);
-        beta_new = ykq_sat((int64_t)beta + ykq_rnd((int64_t)fj * gj, ff + fg - fb), nsat);
+        gj = ykq_sat(ykq_rnd(YKQ_MUL(D[j], fj), fd + ff - fg), nsat);
+        beta_new = ykq_sat((int64_t)beta + ykq_rnd(YKQ_MUL(fj, gj), ff + fg - fb), nsat);
         if (beta_new < ((int32_t)1 << fb)) {
             beta_new = (int32_t)1 << fb;
         }
         inv_new = ykq_recip(beta_new, fb);
-        ratio = ykq_rnd((int64_t)beta * inv_new, fb);
-        d = ykq_rnd((int64_t)D[j] * ratio, 30);
-        d = ykq_sat(ykq_rnd(d * il, 30), nsat);
+        ratio = ykq_rnd(YKQ_MUL(beta, inv_new), fb);
+        d = ykq_rnd(YKQ_MUL(D[j], ratio), 30);
+        d = ykq_sat(ykq_rnd(YKQ_MUL(d, il), 30), nsat);
         D[j] = (d <= d_max) ? (int32_t)d : d_max;
-        mu = -ykq_sat(ykq_rnd((int64_t)fj * inv, 30), nsat);
-        YKQ_UNROLL
+        mu = -ykq_sat(ykq_rnd(YKQ_MUL(fj, inv), 30), nsat);
         for (i = 0; i < j; ++i) {
             const int32_t uij = U[YKQ_UIDX(i, j)];
-            U[YKQ_UIDX(i, j)] = ykq_sat_to((int64_t)uij + ykq_rnd((int64_t)k[i] * mu, fg + ff - fu), u_lim, nsat);
-            k[i] = ykq_sat((int64_t)k[i] + ykq_rnd((int64_t)uij * gj, fu), nsat);
+            U[YKQ_UIDX(i, j)] = ykq_sat_to((int64_t)uij + ykq_rnd(YKQ_MUL(k[i], mu), fg + ff - fu), u_lim, nsat);
+            k[i] = ykq_sat((int64_t)k[i] + ykq_rnd(YKQ_MUL(uij, gj), fu), nsat);
         }
         k[j] = gj;
         beta = beta_new;
         inv = inv_new;
     }
-    YKQ_UNROLL
     for (j = 0; j < n; ++j) {
-        k[j] = ykq_sat(ykq_rnd((int64_t)k[j] * inv, 30), nsat);
+        k[j] = ykq_sat(ykq_rnd(YKQ_MUL(k[j], inv), 30), nsat);
     }
 }
 

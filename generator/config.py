@@ -290,6 +290,9 @@ SCHEMA = {
     "realization": {
         "kind": (_choice("modal", "dense"), "modal"),
     },
+    "fixed_point": {
+        "division": (_choice("newton", "divide"), "newton"),
+    },
     "safety": {
         "measurement_limit": (_num(TINY, MAX_SIGNAL, auto=True), AUTO),
         "theta_limit": (_num(TINY, HUGE, auto=True), AUTO),

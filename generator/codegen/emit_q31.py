@@ -54,7 +54,7 @@ def _linear(prefix, w, state, n_macro, inputs, arrays, name, share_a=None):
     (v1, s1) = inputs[0]
     (v2, s2) = inputs[1] if len(inputs) > 1 else (None, "0")
     b2 = f"{name}_{v2}" if v2 else "0"
-    tail = f"s->{state}, {name}_{v1}, {s1}, {b2}, {s2}, {w['FA']}, tmp, &s->n_qsat);"
+    tail = f"s->{state}, {name}_{v1}, {s1}, {b2}, {s2}, tmp, &s->n_qsat);"
     if w["kind"] == "dense":
         n = int(np.asarray(w["A"]).shape[0])
         return {"call": f"ykq_dense_step({n_macro}, {name}_{a}_A, {tail}", "tmp": n}
@@ -80,7 +80,7 @@ def context(design, P, NAME, name):
         arrays.append(dict(name="reg_targets", **_body(P["reg_targets"])))
     consts = [{"name": "sh_" + k.lower(), "value": str(v)} for k, v in S.items()]
     ints = {"umax_u": P["UMAX_u"], "umax_yq": P["UMAX_yq"], "ymax": P["YMAX"], "tmax": P["TMAX"],
-            "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"], "fk": P["FK"],
+            "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"],
             "f_u": F["U"], "f_phi": F["phi"], "f_f": F["f"], "f_d": F["D"], "f_g": F["g"], "f_beta": F["beta"]}
     ints.update(P["bank_consts"])
     if P["vf"]:
@@ -94,7 +94,7 @@ def context(design, P, NAME, name):
         consts += [{"name": "sv_" + k, "value": f"{P['sv_' + k]}u"} for k in
                    ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows")]
     q = {"F_y": F["y"], "F_u": F["u"], "F_theta": F["theta"]}
-    return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True,
+    return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True, fa=P["FA"], fk=P["FK"],
                 tmp_size=max([1] + [part["tmp"] for part in linear]),
                 vf_s0=str(int(P["VF_S0"])) if P["vf"] else "0", division=P["division"],
                 newton_c1=fixed.NEWTON_C1, newton_c2=fixed.NEWTON_C2, version=__version__)

@@ -149,17 +149,61 @@ def _ud_probe(store):
     real = ref.bierman_update
 
     def probe(U, D, phi, inv_lambda, d_max):
-        n = len(D)
-        f = [float(phi[j]) + sum(float(U[i][j]) * float(phi[i]) for i in range(j)) for j in range(n)]
-        g = [float(D[j]) * f[j] for j in range(n)]
-        beta = 1.0 + np.cumsum(np.array(f) * np.array(g))
+        Ua = np.array(U, float)
+        ph = np.asarray(phi, float)
+        f = ph + np.triu(Ua, 1).T @ ph
+        g = np.asarray(D, float) * f
+        beta = 1.0 + np.cumsum(f * g)
         K = real(U, D, phi, inv_lambda, d_max)
         k = np.abs(np.asarray(K, float)) * float(beta[-1])
-        store["f"] = max(store["f"], float(np.max(np.abs(f))))
-        store["g"] = max(store["g"], float(np.max(np.abs(g))), float(np.max(k)))
-        store["beta"] = max(store["beta"], float(np.max(beta)))
+        store[0] = max(store[0], float(np.max(np.abs(f))))
+        store[1] = max(store[1], float(np.max(np.abs(g))), float(np.max(k)))
+        store[2] = max(store[2], float(beta[-1]))
         return K
     return ref, real, probe
+
+
+class _Maxima:
+    """The largest |value| of every recorded signal, one vectorized update a sample."""
+
+    SIGNALS = ("u", "eps", "xh", "xf", "r", "bank_r", "psi", "yq", "xv", "xc", "bank_v", "phi",
+               "theta", "U", "vf_s", "sv_sy", "fx", "v", "c", "e")
+
+    def __init__(self, ymax):
+        self.ymax, self.acc, self.sizes, self.y = ymax, None, None, 0.0
+
+    def parts(self, g):
+        n = g.n_q
+        return (np.array([g.u, g.eps]), g.xh, g.xf, np.array([g.r]), g.bank_r.state(), g.bank_r.psi,
+                np.array([g.yq]), g.xv, g.xc, g.bank_v.state(), g.bank_v.psi, g.theta,
+                np.array([g.U[i][j] for j in range(n) for i in range(j)] or [0.0]),
+                np.array([g.vf_s, g.sv_sy, g.fx, g.v, g.c, g.et]))
+
+    def __call__(self, k, y, g):
+        if np.isfinite(y) and abs(y) <= self.ymax:
+            self.y = max(self.y, abs(float(y)))
+        ps = self.parts(g)
+        vec = np.abs(np.concatenate(ps).astype(float))
+        vec[~np.isfinite(vec)] = 0.0
+        if self.acc is None:
+            self.sizes = [len(p) for p in ps]
+            self.acc = vec
+        else:
+            np.maximum(self.acc, vec, out=self.acc)
+
+    def result(self):
+        out = {"y": self.y}
+        if self.acc is None:
+            return out
+        chunks = np.split(self.acc, np.cumsum(self.sizes)[:-1])
+        names = [["u", "eps"], ["xh"], ["xf"], ["r"], ["bank_r"], ["psi"], ["yq"], ["xv"], ["xc"], ["bank_v"],
+                 ["phi"], ["theta"], ["U"], ["vf_s", "sv_sy", "fx", "v", "c", "e"]]
+        for ns, ch in zip(names, chunks):
+            if len(ns) == 1:
+                out[ns[0]] = float(np.max(ch, initial=0.0))
+            else:
+                out.update({n: float(v) for n, v in zip(ns, ch)})
+        return out
 
 
 def measured_ranges(design, cs, seconds=2.0):
@@ -167,22 +211,10 @@ def measured_ranges(design, cs, seconds=2.0):
     design's scenarios and the fault scenarios (each shortened to ``seconds`` and a second
     after its fault)."""
     import warnings
-    from ..analysis import ranges as rg
     from ..analysis import simulate as sim
     from .reference import Regulator
-    rec = rg._Recorder(float(cs["y_max"]))
-    extra = {"fx": lambda g: g.fx, "v": lambda g: g.v, "c": lambda g: g.c, "e": lambda g: g.et}
-    for k in extra:
-        rec.m[k] = 0.0
-    ud = {k: 0.0 for k in _UD_SIGNALS}
-
-    def on(k, y, reg):
-        rec(k, y, reg)
-        for name, f in extra.items():
-            v = abs(float(f(reg)))
-            if np.isfinite(v):
-                rec.m[name] = max(rec.m[name], v)
-
+    rec = _Maxima(float(cs["y_max"]))
+    ud = [0.0, 0.0, 0.0]
     names = sim.scenario_names(design) + [n for n in sim.FAULTS if n.startswith("fault-") and n != "fault-silence"]
     ref, real, probe = _ud_probe(ud)
     ref.bierman_update = probe
@@ -193,15 +225,16 @@ def measured_ranges(design, cs, seconds=2.0):
                 sc = sim.scenario(design, name)
                 sc = sim.shortened(sc, max([seconds] + [f.end_s + 1.0 for f in sc.faults]))
                 reg = Regulator(cs, "float64")
-                if sc.faults:
-                    sim.fault_run(design, sc, "float64", regulator=reg, on_sample=on,
+                if any(f.kind == "burst" for f in sc.faults):
+                    # a burst's size comes from its fault-free twin's command (fault_run)
+                    sim.fault_run(design, sc, "float64", regulator=reg, on_sample=rec,
                                   make_regulator=lambda: Regulator(cs, "float64"))
                 else:
-                    sim.run(design, sc, "float64", regulator=reg, on_sample=on)
+                    sim.run(design, sc, "float64", regulator=reg, on_sample=rec)
     finally:
         ref.bierman_update = real
-    m = dict(rec.m)
-    m.update(ud)
+    m = rec.result()
+    m.update(f=ud[0], g=ud[1], beta=ud[2])
     return m, names
 
 
@@ -217,9 +250,10 @@ def _choose(analytic, simulated):
 
 # --- the plan ------------------------------------------------------------------------------
 
-def _linear_words(part, Fx, inputs, what):
-    """Words of one linear part: A's parts in one format FA, input vector b_i in
-    FA + Fx - F_si, so every product of a row sums in format FA + Fx. inputs: [(values, F_s)]."""
+def _linear_words(part, Fx, inputs, what, FA=None):
+    """Words of one linear part: A's parts in one format FA (at most ``FA`` when given), input
+    vector b_i in FA + Fx - F_si, so every product of a row sums in format FA + Fx.
+    inputs: [(values, F_s)]."""
     if part["kind"] == "dense":
         A = np.asarray(part["A"], float)
         terms = A.shape[0] + len(inputs)
@@ -230,7 +264,7 @@ def _linear_words(part, Fx, inputs, what):
         amax = max([float(np.max(np.abs(np.asarray(part[k], float)))) for k in ("pair_re", "pair_im", "real", "dense")
                     if np.asarray(part[k]).size] + [0.0])
     g = guard(terms)
-    FA = qfmt(amax, g)
+    FA = min(qfmt(amax, g), 99 if FA is None else FA)
     for vals, Fs in inputs:
         FA = min(FA, qfmt(float(np.max(np.abs(vals))), g) - Fx + Fs)
     w = {"kind": part["kind"], "FA": FA}
@@ -260,10 +294,13 @@ def _dot_words(vals, n_extra, what, limit=None):
 _PLANS = {}
 
 
-def plan(design, division="newton"):
+def plan(design, division=None):
     """The q31 plan of a design: formats, shifts and words (cached per design content and
-    division: the range simulation behind it takes seconds)."""
+    division: the range simulation behind it takes seconds). ``division``: the reciprocal of
+    the U-D update, by Newton's iteration or one integer division (default: the design file's
+    fixed_point.division)."""
     from .emit import serialize
+    division = division or design.config.get("fixed_point", {}).get("division", "newton")
     _, h = serialize(design, "float64")
     key = (h, division)
     if key not in _PLANS:
@@ -337,15 +374,18 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
     nq = int(cs["basis"]["n_q"])
     P = {"F": F, "bound": bound, "origin": origin, "simulated": sim, "scenarios": scenarios,
          "division": division, "nq": nq, "basis": dict(cs["basis"])}
-    P["obs"] = _linear_words(cs["observer"], F["xh"], [(cs["obs_B"], F["u"]), (cs["obs_L"], F["eps"])], "observer")
-    P["t12v"] = _linear_words(cs["t12"], F["xv"], [(cs["t12_B"], F["r"])], "T12 filter")
-    P["t12c"] = _linear_words(cs["t12"], F["xc"], [(cs["t12_B"], F["yq"])], "T12 filter")
-    # the two T12 filters share their poles' words: the coarser of the two formats
-    FA = min(P["t12v"]["FA"], P["t12c"]["FA"])
-    if FA != P["t12v"]["FA"] or FA != P["t12c"]["FA"]:
-        P["t12v"] = _linear_words_at(cs["t12"], F["xv"], [(cs["t12_B"], F["r"])], FA, "T12 filter")
-        P["t12c"] = _linear_words_at(cs["t12"], F["xc"], [(cs["t12_B"], F["yq"])], FA, "T12 filter")
-    P["fz"] = _linear_words(cs["fz"], F["xf"], [(cs["fz_B"], F["eps"])], "F(z)")
+    parts = {
+        "obs": (cs["observer"], F["xh"], [(cs["obs_B"], F["u"]), (cs["obs_L"], F["eps"])], "observer"),
+        "t12v": (cs["t12"], F["xv"], [(cs["t12_B"], F["r"])], "T12 filter"),
+        "t12c": (cs["t12"], F["xc"], [(cs["t12_B"], F["yq"])], "T12 filter"),
+        "fz": (cs["fz"], F["xf"], [(cs["fz_B"], F["eps"])], "F(z)"),
+    }
+    # one format for every linear part's poles (the two T12 filters share their words): the
+    # kernel's rounding shift is then one constant, which a 32-bit core shifts without a loop
+    FA = min(_linear_words(*a)["FA"] for a in parts.values())
+    for k, a in parts.items():
+        P[k] = _linear_words(*a, FA=FA)
+    P["FA"] = FA
     N = len(cs["obs_C"])
     # eps = y - C~ x^: the y term, shifted to the sum's format, must stay within the guard
     g = guard(N + 1)
@@ -430,30 +470,6 @@ def _shifts(P):
     if P["vf"]:
         sh["VF_G"] = F["vf_s"] + P["F_vfg"] - F_ONE
     return sh
-
-
-def _linear_words_at(part, Fx, inputs, FA, what):
-    w = _linear_words(part, Fx, inputs, what)
-    if w["FA"] == FA:
-        return w
-    d = w["FA"] - FA
-    w["FA"] = FA
-    for k in ("pair_re", "pair_im", "real", "dense", "A"):
-        if k in w and np.asarray(w[k]).size:
-            w[k] = rnd(np.asarray(w[k], np.int64), d)
-    src = part
-    if part["kind"] == "dense":
-        w["A"] = words(src["A"], FA, f"the {what}'s matrix").reshape(np.asarray(src["A"]).shape)
-    else:
-        for k in ("pair_re", "pair_im", "real"):
-            if np.asarray(src[k]).size:
-                w[k] = words(src[k], FA, f"the {what}'s poles")
-        nd = int(src["n_dense"])
-        if nd:
-            w["dense"] = words(src["dense"], FA, f"the {what}'s dense block").reshape(nd, nd)
-    w["b"] = [words(vals, FA + Fx - Fs, f"the {what}'s input vector") for vals, Fs in inputs]
-    w["Fb"] = [FA + Fx - Fs for _, Fs in inputs]
-    return w
 
 
 def _check(design, P, cs):
