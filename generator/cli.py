@@ -385,6 +385,8 @@ def cmd_ranges(args):
         _positive(args.seconds, "--seconds", at_most=3600.0)
     d = _single(load_design(args.design, _overrides(args)), "ranges")
     from .analysis import simulate as sim
+    if d.precision == "q31":
+        return _ranges_q31(args, d)
     names = sim.expand_names(d, args.scenario) if args.scenario else None
     for n in names or []:
         sim.scenario(d, n)  # unknown names fail before any work
@@ -394,6 +396,23 @@ def cmd_ranges(args):
     print(ranges.markdown(doc))
     if args.json:
         _write_json(args.json, "ranges", doc)
+    return 0
+
+
+def _ranges_q31(args, d):
+    """The q31 plan's formats: what ``generate --precision q31`` emits."""
+    from .codegen import fixed
+    if args.scenario or args.seconds is not None:
+        raise YkgenError("--precision q31 shows the formats the q31 code uses, from the design's scenarios and "
+                         "fault scenarios: --scenario and --seconds do not apply")
+    P = fixed.plan(d)
+    print(f"design {d.name}, q31: each signal's bound (analytic, or 4 x its largest value over "
+          f"{', '.join(P['scenarios'])} where that is 16 x tighter), its format (Qm.n, n fraction bits), and the "
+          f"headroom of that format over the largest value simulated; division: {P['division']}")
+    print(fixed.markdown(P))
+    if args.json:
+        _write_json(args.json, "ranges", {"design": d.name, "precision": "q31", "division": P["division"],
+                                          "scenarios": P["scenarios"], "signals": fixed.table(P)})
     return 0
 
 
@@ -526,7 +545,7 @@ def build_parser():
     rp.add_argument("--quiet", action="store_true", help="no progress bar (there is none unless stderr is a terminal)")
     g2 = _command(sub, "ranges", cmd_ranges, "bound every signal of the step, analytically and in simulation, and "
                   "give the 32-bit fixed-point format each needs")
-    _design_args(g2, precision=("float32", "float64"))
+    _design_args(g2, precision=ALL_PRECISIONS)
     g2.add_argument("--scenario", action="append", help="scenario name (repeatable; default: case1, case2, the "
                     "design's own and the fault scenarios but the 25 s silence)")
     g2.add_argument("--seconds", type=float, metavar="S", help="seconds of each scenario to simulate, a fault "

@@ -166,8 +166,6 @@ def _ud_probe(store):
 class _Maxima:
     """The largest |value| of every recorded signal, one vectorized update a sample."""
 
-    SIGNALS = ("u", "eps", "xh", "xf", "r", "bank_r", "psi", "yq", "xv", "xc", "bank_v", "phi",
-               "theta", "U", "vf_s", "sv_sy", "fx", "v", "c", "e")
 
     def __init__(self, ymax):
         self.ymax, self.acc, self.sizes, self.y = ymax, None, None, 0.0
@@ -176,7 +174,7 @@ class _Maxima:
         n = g.n_q
         return (np.array([g.u, g.eps]), g.xh, g.xf, np.array([g.r]), g.bank_r.state(), g.bank_r.psi,
                 np.array([g.yq]), g.xv, g.xc, g.bank_v.state(), g.bank_v.psi, g.theta,
-                np.array([g.U[i][j] for j in range(n) for i in range(j)] or [0.0]),
+                np.array([g.U[i][j] for j in range(n) for i in range(j)] or [0.0]), np.array(g.D, float),
                 np.array([g.vf_s, g.sv_sy, g.fx, g.v, g.c, g.et]))
 
     def __call__(self, k, y, g):
@@ -197,7 +195,7 @@ class _Maxima:
             return out
         chunks = np.split(self.acc, np.cumsum(self.sizes)[:-1])
         names = [["u", "eps"], ["xh"], ["xf"], ["r"], ["bank_r"], ["psi"], ["yq"], ["xv"], ["xc"], ["bank_v"],
-                 ["phi"], ["theta"], ["U"], ["vf_s", "sv_sy", "fx", "v", "c", "e"]]
+                 ["phi"], ["theta"], ["U"], ["D"], ["vf_s", "sv_sy", "fx", "v", "c", "e"]]
         for ns, ch in zip(names, chunks):
             if len(ns) == 1:
                 out[ns[0]] = float(np.max(ch, initial=0.0))
@@ -206,7 +204,7 @@ class _Maxima:
         return out
 
 
-def measured_ranges(design, cs, seconds=2.0):
+def measured_ranges(design, cs, seconds=2.0, names=None):
     """{signal: largest |value|} of the float64 reference on the scaled coefficients over the
     design's scenarios and the fault scenarios (each shortened to ``seconds`` and a second
     after its fault)."""
@@ -215,7 +213,9 @@ def measured_ranges(design, cs, seconds=2.0):
     from .reference import Regulator
     rec = _Maxima(float(cs["y_max"]))
     ud = [0.0, 0.0, 0.0]
-    names = sim.scenario_names(design) + [n for n in sim.FAULTS if n.startswith("fault-") and n != "fault-silence"]
+    if names is None:
+        names = sim.scenario_names(design) + [n for n in sim.FAULTS if n.startswith("fault-") and n != "fault-silence"]
+    names = list(names)
     ref, real, probe = _ud_probe(ud)
     ref.bierman_update = probe
     try:
@@ -294,29 +294,31 @@ def _dot_words(vals, n_extra, what, limit=None):
 _PLANS = {}
 
 
-def plan(design, division=None):
+def plan(design, division=None, seconds=2.0, scenarios=None):
     """The q31 plan of a design: formats, shifts and words (cached per design content and
     division: the range simulation behind it takes seconds). ``division``: the reciprocal of
     the U-D update, by Newton's iteration or one integer division (default: the design file's
-    fixed_point.division)."""
+    fixed_point.division). ``scenarios``: the runs the ranges come from (default: the design's
+    scenarios and the fault scenarios)."""
     from .emit import serialize
     division = division or design.config.get("fixed_point", {}).get("division", "newton")
     _, h = serialize(design, "float64")
-    key = (h, division)
+    key = (h, division, seconds, None if scenarios is None else tuple(scenarios))
     if key not in _PLANS:
         if len(_PLANS) >= 8:
             _PLANS.pop(next(iter(_PLANS)))
-        _PLANS[key] = _build_plan(design, division)
+        _PLANS[key] = _build_plan(design, division, seconds, scenarios)
     return _PLANS[key]
 
 
-def _build_plan(design, division="newton"):
+def _build_plan(design, division="newton", seconds=2.0, scenarios=None):
     from ..analysis import ranges as rg
     c0 = coefficients(design)
     cs = scaled(c0)
     an = rg.analytic(cs)
     an_fx = an.get("F x^ (the central command)")
-    sim, scenarios = measured_ranges(design, cs)
+    _early_check(cs)
+    sim, scenarios = measured_ranges(design, cs, seconds, scenarios)
     nq = int(cs["basis"]["n_q"])
     kind = cs["basis"]["kind"]
     bound, origin = {}, {}
@@ -324,7 +326,7 @@ def _build_plan(design, division="newton"):
     def pick(name, a, s):
         bound[name], origin[name] = _choose(a, s)
 
-    for k in ("eps", "xh", "xf", "r", "yq", "xv", "xc", "v", "c", "theta", "vf_s", "sv_sy"):
+    for k in ("eps", "xh", "xf", "r", "yq", "xv", "xc", "v", "c", "theta", "sv_sy"):
         pick(k, an.get(k), sim.get(k, 0.0))
     pick("fx", an_fx, sim["fx"])
     # one format for a bank's states and outputs (the Laguerre and Kautz sections' values and
@@ -354,7 +356,8 @@ def _build_plan(design, division="newton"):
         origin["sv_sy"] = "analytic"
     vf = cs.get("vf")
     if vf:
-        bound["vf_s"] = max(float(vf["s0"]), float(cs["y_max"]) ** 2)
+        # a running mean of y^2: the analytic bound
+        bound["vf_s"], origin["vf_s"] = max(float(vf["s0"]), float(cs["y_max"]) ** 2), "analytic"
     F = {k: fmt_of(v) for k, v in bound.items()}
     # the fx and yq of one command share a format, the coarser (u_raw = fx + yq)
     F["fx"] = F["yq"] = min(F["fx"], F["yq"])
@@ -472,22 +475,44 @@ def _shifts(P):
     return sh
 
 
+def _early_check(cs):
+    """The signals whose bounds are analytic alone, before the range runs: the measurement,
+    the command, and the supervisor's window sums."""
+    b = {"y": float(cs["y_max"]), "u": float(cs["u_max"])}
+    sv = cs.get("supervisor")
+    if sv:
+        b["sv_sy"] = int(sv["window"]) * float(cs["y_max"]) ** 2
+    _refuse_unreachable({k: fmt_of(v) for k, v in b.items()}, b)
+
+
+def _refuse_unreachable(F, bound):
+    for k, f in F.items():
+        if f < 0:
+            what = SIGNAL_NAMES.get(k, k)
+            raise YkgenError(f"q31: the signal {k} ({what}) reaches {bound[k]:.4g}, beyond a 32-bit word's "
+                             f"reach: it would need the format Q{31 - f}.{f}; lower the limits that bound it "
+                             "(actuator.saturation, safety.measurement_limit) or use float32")
+
+
 def _check(design, P, cs):
     """Refuse a plan that cannot hold the design: a format beyond the word's reach, a
     coefficient that rounds to zero, a pole that rounds onto or outside the unit circle."""
-    for k, f in P["F"].items():
-        if f < -8:
-            raise YkgenError(f"q31: the signal {k} reaches {P['bound'][k]:.4g}, beyond a 32-bit word's reach "
-                             f"with the guard bits (it would need {f} fraction bits); use float32")
+    _refuse_unreachable(P["F"], P["bound"])
+    small = {"obs_C": P["obs_C"], "obs_F": P["obs_F"], "t12_C": P["t12_C"], "fz_C": P["fz_C"],
+             "obs_B": P["obs"]["b"][0], "obs_L": P["obs"]["b"][1], "t12_B": P["t12v"]["b"][0],
+             "fz_B": P["fz"]["b"][0]}
+    for k, w in small.items():
+        top = int(np.max(np.abs(w))) if np.asarray(w).size else 0
+        if top < 256 and np.any(np.asarray(cs[k]) != 0):
+            raise YkgenError(f"q31: the coefficients {k} underflow in their format (largest word {top}, fewer than "
+                             "8 significant bits): the signals around them span more than a 32-bit word holds; "
+                             "use float32")
     for part in ("obs", "t12v", "t12c", "fz"):
         w = P[part]
         A = _int_matrix(w) * 2.0 ** -w["FA"]
         rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
         if not rho < 1.0:
             raise YkgenError(f"q31: rounding moves a pole of the {part} to |z| = {rho:.9f}; use float32")
-    for name, arr in (("obs_C", cs["obs_C"]), ("obs_F", cs["obs_F"]), ("t12_C", cs["t12_C"]), ("fz_C", cs["fz_C"])):
-        if np.any(np.asarray(arr) != 0) and not np.any(P[name] != 0):
-            raise YkgenError(f"q31: the coefficients {name} round to zero in their format; use float32")
 
 
 def _int_matrix(w):
@@ -944,3 +969,41 @@ def word_of(y, F):
 def regulator(design):
     """A fresh q31 reference of the design."""
     return QRegulator(plan(design))
+
+
+#: the plan's signals in the order of the step, with what each is
+SIGNAL_NAMES = {
+    "y": "measurement", "u": "command", "eps": "innovation", "xh": "observer states",
+    "fx": "central command F x^", "xf": "F(z) states", "r": "F(z) eps", "bank_r": "basis bank on r, psi",
+    "yq": "Q's output", "xv": "T12 states (of r)", "v": "T12 F eps", "xc": "T12 states (of y_Q)",
+    "c": "T12 y_Q", "bank_v": "basis bank on v, phi", "e": "a-priori error", "theta": "theta",
+    "U": "U-D factor U", "D": "U-D factor D", "f": "U-D f = U^T phi", "g": "U-D gains g, k",
+    "beta": "U-D beta", "vf_s": "residual power (variable forgetting)", "sv_sy": "supervisor sums",
+}
+
+
+def table(P):
+    """[{signal, what, bound, from, format, fraction_bits, simulated, headroom_db}] of a plan:
+    headroom is the format's range over the largest simulated value."""
+    rows = []
+    for k, what in SIGNAL_NAMES.items():
+        if k not in P["F"] or k not in P["bound"]:
+            continue
+        F = P["F"][k]
+        sim_max = P["simulated"].get(k, P["simulated"].get("y") if k == "y" else None)
+        rng = (2.0 ** 31 - 1) * 2.0 ** -F
+        head = 20 * math.log10(rng / sim_max) if sim_max else None
+        rows.append({"signal": k, "what": what, "bound": float(P["bound"][k]), "from": P["origin"].get(k, "analytic"),
+                     "format": f"Q{31 - F}.{F}", "fraction_bits": int(F),
+                     "simulated": None if sim_max is None else float(sim_max),
+                     "headroom_db": None if head is None else float(head)})
+    return rows
+
+
+def markdown(P):
+    out = ["| signal | what | bound | from | format | largest simulated | headroom |", "|---|---|---|---|---|---|---|"]
+    for r in table(P):
+        s = "-" if r["simulated"] is None else f"{r['simulated']:.4g}"
+        h = "-" if r["headroom_db"] is None else f"{r['headroom_db']:.1f} dB"
+        out.append(f"| {r['signal']} | {r['what']} | {r['bound']:.4g} | {r['from']} | {r['format']} | {s} | {h} |")
+    return "\n".join(out)

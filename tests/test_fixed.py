@@ -1,0 +1,203 @@
+"""The q31 precision: the integer reference against the emitted C, bit for bit; saturation
+instead of wrap-around; the formats against runs they were not chosen from; bad input."""
+import fcntl
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ykgen.analysis import simulate as sim
+from ykgen.codegen import emit, fixed, verify
+from ykgen.design import assembly as D
+from ykgen.errors import YkgenError
+
+
+
+@pytest.fixture(scope="session")
+def qdesign(tmp_path_factory):
+    """qdesign(example, **overrides) -> a design whose q31 plan every worker shares (the plan's
+    range runs take seconds): computed once, pickled under a lock, put into fixed's cache."""
+    root = tmp_path_factory.getbasetemp()
+    if root.name.startswith("popen-gw"):
+        root = root.parent
+    folder = root / "q31-plans"
+    folder.mkdir(exist_ok=True)
+
+    def get(example, quick=False, **ov):
+        """quick: formats from half a second of case one only (for the bit-exactness of a
+        variant, where what the formats are does not matter)."""
+        d = D.load_design(example, dict(ov))
+        _, h = emit.serialize(d, "float64")
+        division = d.config["fixed_point"]["division"]
+        seconds, names = (0.5, ("case1",)) if quick else (2.0, None)
+        path = folder / f"{h}-{division}-{quick}.pickle"
+        with open(folder / f"{h}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if path.exists():
+                P = pickle.loads(path.read_bytes())
+            else:
+                P = fixed.plan(d, seconds=seconds, scenarios=names)
+                path.write_bytes(pickle.dumps(P))
+        # the default plan of the design, for what generates and runs it
+        fixed._PLANS[(h, division, 2.0, None)] = P
+        return d, P
+    return get
+
+
+def _compiled(d, tmp_path, seconds=2.0):
+    emit.generate(d, tmp_path / "g", "q31")
+    ffi, lib, dm = verify.build(tmp_path / "g", d.name)
+    return lambda: verify.CRegulator(ffi, lib, dm, d.name, "q31", verify.delay_length(D.coefficients(d)["basis"]))
+
+
+def _lockstep(d, make_c, ys, name="run"):
+    rep = verify.Report("q31")
+    ref = fixed.regulator(d)
+    ls = verify.Lockstep(make_c(), ref, rep, name)
+    for k, y in enumerate(ys):
+        ref.update(y)
+        ls.step(k, y, ref)
+        if not rep.ok:
+            break
+    ls.finish()
+    return rep, ref
+
+
+def test_rounding_and_reciprocal_are_exact():
+    # round half up, in both directions, and left shifts for negative counts
+    assert [fixed.rnd(v, 1) for v in (-3, -2, -1, 0, 1, 2, 3)] == [-1, -1, 0, 0, 1, 1, 2]
+    assert fixed.rnd(-5, -2) == -20
+    # 1/b by Newton's iteration within one unit of the exact rounded quotient, over the range
+    # of beta's words
+    Fb = 26
+    for b in [1 << Fb, (1 << Fb) + 1, 3 << (Fb - 1), 7 << Fb, (1 << 31) - 1]:
+        exact = round(2 ** (Fb + 30) / b)
+        assert abs(fixed.recip_newton(b, Fb) - exact) <= 1, b
+        assert fixed.recip_divide(b, Fb) == exact
+
+
+def test_formats_follow_the_design(qdesign):
+    # the measurement's and the command's formats come from the design's limits
+    _, P = qdesign("strut")
+    assert P["F"]["y"] == 27 and P["F"]["u"] == 27            # +/- 10 in Q4.27
+    d2, P2 = qdesign("strut", quick=True, **{"actuator.saturation": 2.0})
+    assert P2["F"]["u"] == 29                                 # +/- 2 in Q2.29
+    assert P2["UMAX_u"] == 2 << 29
+    # every 64-bit sum holds by construction: each linear row's words times full-scale words
+    for part in ("obs", "t12v", "t12c", "fz"):
+        w = P[part]
+        A = np.abs(fixed._int_matrix(w))
+        rows = A.sum(axis=1) + sum(np.abs(b) for b in w["b"])
+        assert np.max(rows) * 2.0 ** 31 < 2.0 ** 63, part
+
+
+def test_bit_exact_host_strut(qdesign, tmp_path):
+    d, _ = qdesign("strut")
+    make = _compiled(d, tmp_path)
+    rng = np.random.default_rng(3)
+    c = D.coefficients(d)
+    for i in range(2):
+        ys, _ = verify.random_sequence(rng, 2500, c)
+        rep, _ = _lockstep(d, make, ys, f"random {i}")
+        assert rep.ok, rep.mismatch
+    # two scenarios, and a fault, shortened
+    for name in ("case1", "case2", "fault-nan"):
+        sc = sim.shortened(sim.scenario(d, name), 1.5 if name != "fault-nan" else 3.0)
+        rep = verify.Report("q31")
+        ref = fixed.regulator(d)
+        ls = verify.Lockstep(make(), ref, rep, name)
+        sim.run(d, sc, "q31", regulator=ref, on_sample=ls.step)
+        assert rep.ok, rep.mismatch
+
+
+@pytest.mark.parametrize("example, ov", [
+    ("gipsa", {}),
+    ("strut", {"youla.basis": "laguerre"}),
+    ("strut", {"youla.basis": "delay"}),
+    ("strut", {"realization.kind": "dense"}),
+    ("strut", {"fixed_point.division": "divide"}),
+])
+def test_bit_exact_every_basis_and_form(qdesign, tmp_path, example, ov):
+    d, _ = qdesign(example, quick=True, **ov)
+    make = _compiled(d, tmp_path)
+    rng = np.random.default_rng(5)
+    ys, _ = verify.random_sequence(rng, 3000, D.coefficients(d))
+    rep, ref = _lockstep(d, make, ys)
+    assert rep.ok, rep.mismatch
+
+
+def test_saturates_and_counts_never_wraps(qdesign, tmp_path):
+    """At and beyond the bounds: a full-scale square wave at the measurement limit, far beyond
+    what the structure makes, clips words to their formats' limits; the C clips the same words
+    at the same samples (bit for bit, the counters equal), and the command stays within its
+    limit. The reference's clip is to the limit of the value's sign, counted once."""
+    d, P = qdesign("strut")
+    q = fixed.QRegulator(P)
+    assert q.sat(1 << 40) == fixed.WMAX and q.sat(-(1 << 40)) == -fixed.WMAX and q.n_qsat == 2
+    assert q.sat(fixed.WMAX) == fixed.WMAX and q.n_qsat == 2
+    y = P["YMAX"] * 2.0 ** -P["F"]["y"]
+    ys = np.where((np.arange(6000) // 37) % 2 == 0, y, -y)
+    ys[3000:3100] = 2 * y          # beyond the limit: rejected
+    rep, ref = _lockstep(d, _compiled(d, tmp_path), ys, "full scale")
+    assert rep.ok, rep.mismatch
+    assert ref.n_qsat > 0 and ref.status & fixed.STATUS_Q_SATURATED
+    assert abs(ref.u) <= P["UMAX_u"]
+
+
+def test_formats_hold_runs_they_were_not_chosen_from(qdesign, tmp_path):
+    """The formats come from 2 s of each scenario at the design's seed; whole scenarios at
+    another noise seed and a 30 % louder disturbance clip nothing (the compiled C, bit-exact
+    with the reference, counts the clips)."""
+    d, P = qdesign("strut")
+    make = _compiled(d, tmp_path)
+    d2 = D.load_design("strut", {"simulation.seed": 7, "simulation.tone_amplitude": 0.104})
+    for name in ("case1", "case2"):
+        reg = make()
+        r = sim.run(d2, sim.scenario(d2, name), "q31", regulator=reg)
+        assert int(reg.s.n_qsat) == 0, name
+        assert r.metrics["segments"][0]["attenuation_db"] < -20
+
+
+def test_unrepresentable_design_refused(tmp_path):
+    text = D.example_text("strut").replace("[actuator]", "[safety]\nmeasurement_limit = 1e8\n\n[actuator]")
+    f = tmp_path / "big.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "ykgen.cli", "generate", str(f), "--precision", "q31", "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert "q31: the signal" in line and "would need the format Q" in line
+    assert not out.exists()
+
+
+def test_q31_generate_and_verify_against(qdesign, tmp_path):
+    d, _ = qdesign("strut")
+    from ykgen.cli import main
+    out = tmp_path / "q"
+    assert main(["generate", "strut", "--precision", "q31", "-o", str(out)]) == 0
+    text = (out / "strut.c").read_text()
+    assert "float" not in text and "double" not in text     # integer arithmetic only
+    hdr = (out / "strut.h").read_text()
+    assert "typedef int32_t strut_real_t;" in hdr and "#define STRUT_Y_FRAC_BITS 27" in hdr
+    assert (out / "ykrt_q31.h").exists() and not (out / "ykrt.h").exists()
+    assert main(["verify", "strut", "--precision", "q31", "--against", str(out), "--random", "2",
+                 "--random-samples", "1000", "--scenario", "fault-spike"]) == 0
+    # one rounding shift changed by one bit: the lockstep finds it
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for f in out.iterdir():
+        (bad / f.name).write_text(f.read_text())
+    (bad / "strut.c").write_text(text.replace("#define STRUT_K_SH_ET (", "#define STRUT_K_SH_ET (1+", 1))
+    ffi, lib, dm = verify.build(bad, "strut")
+    ys, _ = verify.random_sequence(np.random.default_rng(1), 1000, D.coefficients(d))
+    rep, _ = _lockstep(d, lambda: verify.CRegulator(ffi, lib, dm, "strut", "q31"), ys)
+    assert not rep.ok
+
+
+def test_bad_plan_inputs():
+    with pytest.raises(YkgenError):
+        fixed.words([3.0], 30, "x")         # 3 * 2^30 does not fit in 32 bits
