@@ -159,6 +159,10 @@ SOURCES = {
     "hexapod": lambda: _bench("bench_hexapod", []),
     "rtl-strut": lambda: _cli(["size", "strut", "--target", "vexriscv-rtl", "--seconds", "0.01"]),
     "ranges-strut": lambda: _cli(["ranges", "strut", "--scenario", "case1", "--seconds", "2"]),
+    "ranges-q31": lambda: _cli(["ranges", "strut", "--precision", "q31"]),
+    "fixed": lambda: _bench("bench_fixed", []),
+    "size-q31": lambda: _cli(["size", "strut", "--precision", "q31", "--seconds", "0.05", "--no-compare"]
+                             + [a for t in ("cortex-m0plus", "rv32imac", "rv32imf", "cortex-m4f") for a in ("--target", t)]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
 }
 

@@ -26,7 +26,19 @@ def _check_json(path, kind):
 def _platform(d):
     """The platform commands' module when ``d`` is a platform design, else None."""
     from .platform import commands
-    return commands if commands.is_platform(d) else None
+    if not commands.is_platform(d):
+        return None
+    if getattr(d, "precision", None) == "q31":
+        raise YkgenError("precision q31 takes a single-channel design; the platform runs in float32 or float64")
+    return commands
+
+
+def _float_only(d, command):
+    """Refuse q31 in a command that runs the float reference only."""
+    if getattr(d, "precision", None) == "q31":
+        raise YkgenError(f"ykgen {command} runs in float32 or float64, and this design's precision is q31: "
+                         "pass --precision float32 (generate, verify, simulate, size and ranges take q31)")
+    return d
 
 
 def _single(d, command):
@@ -119,7 +131,7 @@ def cmd_robustness(args):
         if not args.plot.endswith(".png"):
             raise YkgenError(f"--plot: '{args.plot}' must be a .png file")
         check_new_or_own(args.plot)
-    d = _single(load_design(args.design, _overrides(args)), "robustness")
+    d = _float_only(_single(load_design(args.design, _overrides(args)), "robustness"), "robustness")
     if args.closed_loop and d.supervisor is None:
         raise YkgenError("--closed-loop compares the loop with and without the supervisor: this design has "
                          "[supervisor] enabled = false")
@@ -424,6 +436,7 @@ def cmd_report(args):
         _positive(args.segment_seconds, "--segment-seconds", at_most=3600.0)
     check_dir(Path(args.output), "report", "the report")  # before any work
     d = load_design(args.design, _overrides(args))
+    _float_only(d, "report")
     if _platform(d):
         from .platform import report as platform_report
         from .platform.proof import compiled
@@ -443,7 +456,7 @@ def cmd_pil(args):
     if args.seconds is not None:
         _positive(args.seconds, "--seconds", at_most=3600.0)
     pil.board(args.target)  # unknown names fail before any work
-    d = _single(load_design(args.design, _design_overrides(args)), "pil")
+    d = _float_only(_single(load_design(args.design, _design_overrides(args)), "pil"), "pil")
     r = pil.run_pil(d, args.target, args.scenario, args.seconds, args.toolchain, keep_trace=False)
     print(_format_metrics(d, r["metrics"]))
     print(pil.summary(r))
