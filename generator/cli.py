@@ -37,7 +37,7 @@ def _float_only(d, command):
     """Refuse q31 in a command that runs the float reference only."""
     if getattr(d, "precision", None) == "q31":
         raise YkgenError(f"ykgen {command} runs in float32 or float64, and this design's precision is q31: "
-                         "pass --precision float32 (generate, verify, simulate, size and ranges take q31)")
+                         "pass --precision float32 (generate, verify, simulate, size, pil and ranges take q31)")
     return d
 
 
@@ -456,7 +456,7 @@ def cmd_pil(args):
     if args.seconds is not None:
         _positive(args.seconds, "--seconds", at_most=3600.0)
     pil.board(args.target)  # unknown names fail before any work
-    d = _float_only(_single(load_design(args.design, _design_overrides(args)), "pil"), "pil")
+    d = _single(load_design(args.design, _design_overrides(args)), "pil")
     r = pil.run_pil(d, args.target, args.scenario, args.seconds, args.toolchain, keep_trace=False)
     print(_format_metrics(d, r["metrics"]))
     print(pil.summary(r))
@@ -591,7 +591,7 @@ def build_parser():
     z.add_argument("--budget-ram", type=float, metavar="BYTES", help="fail when the RAM exceeds BYTES")
     _json_arg(z, "the sizing report")
     q = _command(sub, "pil", cmd_pil, "run the firmware example in an emulator as the regulator of a scenario")
-    _design_args(q, prefix=True)
+    _design_args(q, ALL_PRECISIONS, prefix=True)
     q.add_argument("--target", required=True, metavar="TARGET",
                    help="the emulated board: cortex-m4f, rv32imf or rv32imac")
     q.add_argument("--scenario", default="case1", help="the scenario to run (default: case1)")

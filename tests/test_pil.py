@@ -207,3 +207,27 @@ def test_cli_reports_and_writes_json(tmp_path):
     doc = json.loads(out.read_text())
     assert doc["bit_exact"] and doc["samples"] == 80 and doc["target"] == "cortex-m4f"
     assert np.isfinite(doc["metrics"]["segments"][0]["attenuation_db"])
+
+
+def test_q31_firmware_on_a_core_without_fpu_is_bit_exact_and_integer_only(tmp_path):
+    """The q31 regulator in the soft-core example: its Makefile sees the q31 header and builds
+    the BSP for words; no floating-point instruction or soft-float routine in the image; every
+    DAC word the reference's."""
+    from ykgen.design import assembly as D
+    d = D.load_design("strut", {"precision": "q31"})
+    r = pil.run_pil(d, "rv32imac", "case1", 0.05, keep_trace=False)
+    assert r["bit_exact"] and r["commands_compared"] == 100, r["mismatch"]
+    assert r["metrics"]["precision"] == "q31"
+    from ykgen.codegen import emit
+    gen = tmp_path / "gen"
+    emit.generate(d, gen, "q31")
+    build = tmp_path / "build"
+    m = subprocess.run(["make", "-C", str(EXAMPLES / "riscv_softcore"), f"GEN={gen}", f"BUILD={build}",
+                        f"PYTHON={sys.executable}", "ARCH=rv32imac"], capture_output=True, text=True)
+    assert m.returncode == 0, m.stdout + m.stderr
+    assert "-DBSP_Q31" in m.stdout
+    code, base, syms, _ = _text(build / "firmware.elf")
+    assert not [s for s in syms if s.startswith(("__addsf", "__mulsf", "__divsf", "__floatsi", "__fixsf"))]
+    cs = capstone.Cs(capstone.CS_ARCH_RISCV, capstone.CS_MODE_RISCV32 | capstone.CS_MODE_RISCVC)
+    cs.skipdata = True
+    assert not [i for i in cs.disasm(code, base) if i.mnemonic.startswith("f") and not i.mnemonic.startswith("fence")]

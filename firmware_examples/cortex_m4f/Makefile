@@ -42,6 +42,10 @@ endif
 CFLAGS = -std=c99 -O2 -ffp-contract=off -fno-fast-math -ffreestanding -fno-builtin \
          -fno-unwind-tables -fno-asynchronous-unwind-tables -Wall -Wextra $(TOOLFLAGS)
 CPPFLAGS = -I. -I$(GEN) -DYK_NAME=$(NAME) -DYK_UNAME=$(UNAME) -DYK_HEADER='"$(NAME).h"'
+# a q31 regulator exchanges words with the converters (bsp.h)
+ifneq ($(shell grep -c 'typedef int32_t' $(GEN)/$(NAME).h 2>/dev/null),0)
+CPPFLAGS += -DBSP_Q31
+endif
 LDFLAGS = -T cortex_m4f.ld -Wl,-e,Reset_Handler $(LDFLAGS_TOOL)
 
 OBJS = $(BUILD)/app.o $(BUILD)/bsp_sim.o $(BUILD)/startup.o $(BUILD)/gen_$(NAME).o
@@ -54,7 +58,7 @@ $(BUILD)/firmware.elf: $(OBJS) cortex_m4f.ld
 $(BUILD)/%.o: %.c bsp.h $(GEN)/$(NAME).h | $(BUILD)
 	$(CC) $(ARCHFLAGS) $(CFLAGS) $(CPPFLAGS) -c $< -o $@
 
-$(BUILD)/gen_$(NAME).o: $(GEN)/$(NAME).c $(GEN)/$(NAME).h $(GEN)/ykrt.h | $(BUILD)
+$(BUILD)/gen_$(NAME).o: $(GEN)/$(NAME).c $(GEN)/$(NAME).h $(wildcard $(GEN)/ykrt*.h) | $(BUILD)
 	$(CC) $(ARCHFLAGS) $(CFLAGS) $(CPPFLAGS) -c $< -o $@
 
 $(BUILD):

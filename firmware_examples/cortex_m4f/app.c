@@ -17,6 +17,11 @@
 #define YK(x) YK_JOIN(YK_NAME, x)        /* YK(update) -> strut_update */
 #define YK_M(x) YK_JOIN(YK_UNAME, x)     /* YK_M(NQ) -> STRUT_NQ */
 
+/* The converters and the regulator must agree on the sample: volts or q31 words. */
+#if defined(YKGEN_Q31) != defined(BSP_Q31)
+#error "a q31 regulator needs the BSP built with -DBSP_Q31 (and a float one without it)"
+#endif
+
 /* A snapshot for a debugger or a telemetry link, taken at TELEMETRY_HZ in the main loop. */
 #define TELEMETRY_HZ 10u
 

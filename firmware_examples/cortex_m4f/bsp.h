@@ -16,8 +16,16 @@
 void bsp_init(void);                       /* clocks, converters; no interrupt yet */
 void bsp_timer_start(uint32_t rate_hz);    /* the sampling timer and its interrupt */
 void bsp_timer_ack(void);                  /* clear the timer's interrupt flag */
-float bsp_adc_read(void);                  /* this sampling instant's measurement, volts */
-void bsp_dac_write(float volts);           /* the actuator command, volts */
+/* The converters' sample: volts as float, or, for a q31 regulator (the build defines BSP_Q31
+   when the generated header is q31), the regulator's measurement and command words
+   (docs/fixed-point.md). */
+#ifdef BSP_Q31
+typedef int32_t bsp_sample_t;
+#else
+typedef float bsp_sample_t;
+#endif
+bsp_sample_t bsp_adc_read(void);           /* this sampling instant's measurement */
+void bsp_dac_write(bsp_sample_t command);  /* the actuator command */
 void bsp_wait_for_interrupt(void);         /* sleep until the next interrupt */
 void bsp_irq_disable(void);                /* mask interrupts (telemetry copies) */
 void bsp_irq_enable(void);

@@ -10,7 +10,7 @@
 #define BSP_CLOCK_HZ 25000000u
 
 #define REG32(addr) (*(volatile uint32_t *)(addr))
-#define REGF(addr) (*(volatile float *)(addr))
+#define REGF(addr) (*(volatile bsp_sample_t *)(addr))
 
 #define TIMER0_CTRL REG32(0x40000000u)
 #define TIMER0_VALUE REG32(0x40000004u)
@@ -28,7 +28,7 @@
 void bsp_init(void)
 {
     TIMER0_CTRL = 0u;
-    CONV_DAC_DATA = 0.0f;   /* the actuator at rest until the first sample */
+    CONV_DAC_DATA = 0;   /* the actuator at rest until the first sample */
 }
 
 void bsp_timer_start(uint32_t rate_hz)
@@ -49,9 +49,9 @@ void bsp_timer_ack(void)
     __asm__ volatile("dsb" ::: "memory");
 }
 
-float bsp_adc_read(void) { return CONV_ADC_DATA; }
+bsp_sample_t bsp_adc_read(void) { return CONV_ADC_DATA; }
 
-void bsp_dac_write(float volts) { CONV_DAC_DATA = volts; }
+void bsp_dac_write(bsp_sample_t command) { CONV_DAC_DATA = command; }
 
 /* Not inlined: the emulator finds the idle point by this symbol's WFI. */
 __attribute__((noinline)) void bsp_wait_for_interrupt(void)

@@ -11,7 +11,7 @@
 #define BSP_CLOCK_HZ 100000000u
 
 #define REG32(addr) (*(volatile uint32_t *)(addr))
-#define REGF(addr) (*(volatile float *)(addr))
+#define REGF(addr) (*(volatile bsp_sample_t *)(addr))
 
 #define CLINT_MTIMECMP_LO REG32(0xFFF44000u)
 #define CLINT_MTIMECMP_HI REG32(0xFFF44004u)
@@ -49,7 +49,7 @@ static uint64_t read_mtime(void)
 
 void bsp_init(void)
 {
-    CONV_DAC_DATA = 0.0f;   /* the actuator at rest until the first sample */
+    CONV_DAC_DATA = 0;   /* the actuator at rest until the first sample */
 }
 
 void bsp_timer_start(uint32_t rate_hz)
@@ -69,9 +69,9 @@ void bsp_timer_ack(void)
     set_mtimecmp(next_deadline);
 }
 
-float bsp_adc_read(void) { return CONV_ADC_DATA; }
+bsp_sample_t bsp_adc_read(void) { return CONV_ADC_DATA; }
 
-void bsp_dac_write(float volts) { CONV_DAC_DATA = volts; }
+void bsp_dac_write(bsp_sample_t command) { CONV_DAC_DATA = command; }
 
 /* Not inlined: the emulator finds the idle point by this symbol's WFI. */
 __attribute__((noinline)) void bsp_wait_for_interrupt(void)

@@ -139,6 +139,8 @@ def build_firmware(target, gen_dir, name, workdir, toolchain="zig", examples=Non
                        "-Wall", "-Wextra"] + toolflags
     cpp = ["-I", str(src), "-I", str(gen_dir), f"-DYK_NAME={name}", f"-DYK_UNAME={name.upper()}",
            f'-DYK_HEADER="{name}.h"']
+    if "typedef int32_t" in (gen_dir / f"{name}.h").read_text():
+        cpp.append("-DBSP_Q31")     # the converters exchange q31 words (bsp.h), as the Makefile sets
     env = dict(os.environ)
     env.setdefault("ZIG_GLOBAL_CACHE_DIR", str(Path.home() / ".cache" / "ykgen-zig"))
     objs = []
@@ -630,6 +632,9 @@ class FirmwareRegulator:
     def __init__(self, machine, ref, dims):
         from ..codegen.verify import LAYOUT, state_sizes
         self.m, self.ref = machine, ref
+        # q31: the converters' registers hold the measurement and command words
+        self.q31 = dims.get("real") == "int32_t"
+        self.dims = dims
         sizes = state_sizes(dims)
         self.nq = dims["NQ"]
         self.theta_offset = 4 * sum(sizes[k] for k in LAYOUT[:LAYOUT.index("theta")])
@@ -643,6 +648,9 @@ class FirmwareRegulator:
         self.theta = self._theta()
 
     def _theta(self):
+        if self.q31:
+            th = np.frombuffer(self.m.read("app_regulator", 4 * self.nq, self.theta_offset), np.int32)
+            return th * 2.0 ** -self.dims["F_theta"]
         return np.frombuffer(self.m.read("app_regulator", 4 * self.nq, self.theta_offset), np.float32).copy()
 
     def output(self):
@@ -650,6 +658,15 @@ class FirmwareRegulator:
             fw = self.m.raise_interrupt(self.k)
         except Fault as e:
             raise YkgenError(f"pil on {self.m.target}: {e}") from None
+        if self.q31:
+            ref = self.ref.output_word() & 0xFFFFFFFF
+            self.compared += 1
+            if fw == ref:
+                self.identical += 1
+            elif self.mismatch is None:
+                self.mismatch = {"sample": self.k, "firmware": int(np.uint32(fw).view(np.int32)),
+                                 "reference": int(np.uint32(ref).view(np.int32))}
+            return int(np.uint32(fw).view(np.int32)) * 2.0 ** -self.dims["F_u"]
         ref = _bits(self.ref.output())
         self.compared += 1
         f_nan = np.isnan(np.uint32(fw).view(np.float32))
@@ -661,9 +678,13 @@ class FirmwareRegulator:
         return np.uint32(fw).view(np.float32)
 
     def update(self, y):
-        y32 = np.float32(y)   # the rounding the reference applies to its measurement
+        if self.q31:
+            from ..codegen.fixed import word_of
+            word = word_of(y, self.dims["F_y"]) & 0xFFFFFFFF
+        else:
+            word = _bits(np.float32(y))   # the rounding the reference applies to its measurement
         try:
-            isr, main = self.m.finish_interrupt(_bits(y32))
+            isr, main = self.m.finish_interrupt(word)
         except Fault as e:
             raise YkgenError(f"pil on {self.m.target}: {e}") from None
         self.isr_counts.append(isr)
@@ -682,7 +703,10 @@ class FirmwareRegulator:
         self._last_snapshot = sample
         self.telemetry_checked += 1
         th = np.frombuffer(raw[20:], np.uint32)
-        want = np.asarray(self.ref.theta, np.float32).view(np.uint32)
+        if self.q31:
+            want = np.asarray(self.ref.th, np.int64).astype(np.int32).view(np.uint32)
+        else:
+            want = np.asarray(self.ref.theta, np.float32).view(np.uint32)
         if sample != self.k + 1 or not np.array_equal(th, want):
             if self.telemetry_mismatch is None:
                 self.telemetry_mismatch = {"sample": self.k, "snapshot_sample": int(sample)}
@@ -696,8 +720,6 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
     (by its Makefile or CMake, say)."""
     from ..codegen import emit
     from ..analysis import simulate as sim
-    from ..design.assembly import coefficients
-    from ..codegen.reference import Regulator
     from .profiles import profile
     from ..codegen.verify import _dims
     b = board(target)
@@ -705,6 +727,10 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
     sc = sim.shortened(sim.scenario(design, scenario), seconds)
     example_dir(b, examples)
     d = design
+    if d.precision == "q31":
+        # the fixed-point regulator runs on every core (docs/fixed-point.md)
+        p = copy.copy(p)
+        p.precision = "q31"
     if d.precision != p.precision:
         d = copy.copy(design)
         d.precision = p.precision
@@ -721,7 +747,7 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
             m.reset()
         except Fault as e:
             raise YkgenError(f"pil on {target}: {e}") from None
-        ref = Regulator(coefficients(d), p.precision)
+        ref = sim.new_regulator(d, p.precision)
         reg = FirmwareRegulator(m, ref, dims)
         runner = getattr(sim, "fault_run", None) or sim.run
         t1 = time.perf_counter()
