@@ -201,3 +201,22 @@ def test_q31_generate_and_verify_against(qdesign, tmp_path):
 def test_bad_plan_inputs():
     with pytest.raises(YkgenError):
         fixed.words([3.0], 30, "x")         # 3 * 2^30 does not fit in 32 bits
+
+
+def test_plan_cache_round_trips_and_survives_damage(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    d = D.load_design("strut", {"youla.n_q": 6})
+    fresh = fixed.plan(d, seconds=0.5, scenarios=("case1",))
+    files = list((tmp_path / "ykgen-q31").glob("*.json"))
+    assert len(files) == 1
+    fixed._PLANS.clear()
+    again = fixed.plan(d, seconds=0.5, scenarios=("case1",))
+    assert again is not fresh
+    for k in ("obs_C", "theta0", "reg_rows"):
+        assert np.array_equal(again[k], fresh[k])
+    assert again["SH"] == fresh["SH"] and again["F"] == fresh["F"]
+    assert np.array_equal(again["obs"]["dense"], fresh["obs"]["dense"])
+    fixed._PLANS.clear()
+    files[0].write_text("{not json")
+    third = fixed.plan(d, seconds=0.5, scenarios=("case1",))
+    assert third["SH"] == fresh["SH"]

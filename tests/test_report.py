@@ -57,6 +57,11 @@ def test_strut_report_files_and_sections(strut_report):
         assert title in html, title
     assert set(doc["bases"]) == {"delay", "spaced_delay", "laguerre", "kautz"}
     assert json.loads((out / "report.json").read_text())["design"] == "strut"
+    # the fixed-point row: the q31 regulator within 2 dB of float32 on every segment
+    assert "float32 / float64 / q31" in html
+    for name, p in doc["precisions"].items():
+        for a, c in zip(p["float32"]["segments"], p["q31"]["segments"]):
+            assert abs(a["attenuation_db"] - c["attenuation_db"]) < 2.0, name
 
 
 @pytest.mark.xdist_group("strut_report")

@@ -642,18 +642,25 @@ def _build(d, out, segment_s, prog, bases, hinf):
         ("table", _table(["basis", "20 lg(On/Off) (dB)", "min tone suppression (dB)", "max amplification (dB)",
                           "max |theta|"], rows))]))
 
-    # float32 against float64
+    # float32 against float64, and the fixed-point regulator (docs/fixed-point.md) beside them
     other = "float64" if d.precision == "float32" else "float32"
+    from ..codegen.verify import compiled
+    q31 = compiled(d, "q31")    # the q31 C, bit-exact with its integer reference, and fast
     rows = []
     for name, r in runs.items():
-        r2 = _run(d, _shorten(sim.scenario(d, name), segment_s), other, prog, f"{name} ({other})")
-        doc["precisions"][name] = {d.precision: r.metrics, other: r2.metrics}
-        for i, (a, b) in enumerate(zip(r.metrics["segments"], r2.metrics["segments"])):
-            rows.append([f"{name} [{i}]", f"{a['attenuation_db']:.2f} / {b['attenuation_db']:.2f}",
-                         f"{a['min_tone_suppression_db']:.1f} / {b['min_tone_suppression_db']:.1f}",
-                         f"{a['max_amplification_db']:.1f} / {b['max_amplification_db']:.1f}"])
-    sections.append((f"{d.precision} against {other}", [
-        ("table", _table(["segment", f"20 lg(On/Off) {d.precision} / {other}", "min tone suppression",
+        sc = _shorten(sim.scenario(d, name), segment_s)
+        r2 = _run(d, sc, other, prog, f"{name} ({other})")
+        r3 = _run(d, sc, "q31", prog, f"{name} (q31)", regulator=q31())
+        doc["precisions"][name] = {d.precision: r.metrics, other: r2.metrics, "q31": r3.metrics}
+        for i, (a, b, c) in enumerate(zip(r.metrics["segments"], r2.metrics["segments"], r3.metrics["segments"])):
+            rows.append([f"{name} [{i}]",
+                         f"{a['attenuation_db']:.2f} / {b['attenuation_db']:.2f} / {c['attenuation_db']:.2f}",
+                         f"{a['min_tone_suppression_db']:.1f} / {b['min_tone_suppression_db']:.1f} / "
+                         f"{c['min_tone_suppression_db']:.1f}",
+                         f"{a['max_amplification_db']:.1f} / {b['max_amplification_db']:.1f} / "
+                         f"{c['max_amplification_db']:.1f}"])
+    sections.append((f"{d.precision} against {other} and q31", [
+        ("table", _table(["segment", f"20 lg(On/Off) {d.precision} / {other} / q31", "min tone suppression",
                           "max amplification"], rows))]))
 
     # the H-infinity baseline

@@ -307,8 +307,73 @@ def plan(design, division=None, seconds=2.0, scenarios=None):
     if key not in _PLANS:
         if len(_PLANS) >= 8:
             _PLANS.pop(next(iter(_PLANS)))
-        _PLANS[key] = _build_plan(design, division, seconds, scenarios)
+        path = _cache_path(key)
+        P = _load(path)
+        if P is None:
+            P = _build_plan(design, division, seconds, scenarios)
+            _store(path, P)
+        _PLANS[key] = P
     return _PLANS[key]
+
+
+# The plan on disk, so that a second generate, verify or size of the same design skips the
+# range runs: in the user's cache folder (XDG_CACHE_HOME), keyed by the design's float64
+# hash, the options and the source of every module the plan depends on, as JSON (never
+# pickle: nothing in the folder can run code).
+_ARRAYS = ("obs_C", "obs_F", "t12_C", "fz_C", "theta0", "reg_rows", "reg_targets")
+_PARTS = ("obs", "t12v", "t12c", "fz")
+
+
+def _cache_path(key):
+    import hashlib
+    import os
+    from pathlib import Path
+    from .. import __version__
+    here = Path(__file__).resolve().parent.parent
+    src = b"".join((here / f).read_bytes() for f in ("codegen/fixed.py", "codegen/reference.py", "design/rls.py",
+                                                      "analysis/ranges.py", "analysis/simulate.py"))
+    text = repr(key).encode() + __version__.encode() + src
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "ykgen-q31" / (hashlib.sha256(text).hexdigest()[:32] + ".json")
+
+
+def _store(path, P):
+    import json
+    import os
+    import tempfile
+    from .emit_q31 import _jsonable
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            json.dump(_jsonable(P), fh)
+        os.replace(tmp, path)
+    except OSError:
+        pass    # a read-only or full cache folder: the plan is computed again next time
+
+
+def _load(path):
+    import json
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    try:
+        for k in _ARRAYS:
+            doc[k] = np.asarray(doc[k], np.int64)
+        for k in _PARTS:
+            w = doc[k]
+            w["b"] = [np.asarray(b, np.int64) for b in w["b"]]
+            if w["kind"] == "dense":
+                w["A"] = np.asarray(w["A"], np.int64)
+            else:
+                for a in ("pair_re", "pair_im", "real"):
+                    w[a] = np.asarray(w[a], np.int64)
+                nd = int(w["n_dense"])
+                w["dense"] = np.asarray(w["dense"], np.int64).reshape(nd, nd)
+        return doc
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _build_plan(design, division="newton", seconds=2.0, scenarios=None):
