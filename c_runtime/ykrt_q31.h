@@ -48,8 +48,9 @@ static inline int64_t ykq_mul32(int32_t a, int32_t b)
 {
     const uint32_t al = (uint32_t)a & 0xFFFFu;
     const uint32_t bl = (uint32_t)b & 0xFFFFu;
-    const int32_t ah = a >> 16;
-    const int32_t bh = b >> 16;
+    /* the high halves, sign-extended without a right shift of a negative value */
+    const int32_t ah = (int32_t)(((uint32_t)a >> 16) ^ 0x8000u) - 0x8000;
+    const int32_t bh = (int32_t)(((uint32_t)b >> 16) ^ 0x8000u) - 0x8000;
     const int64_t mid = (int64_t)(ah * (int32_t)bl) + (int32_t)al * bh;
     return (int64_t)(((uint64_t)(int64_t)(ah * bh) << 32) + ((uint64_t)mid << 16) + al * bl);
 }
@@ -89,7 +90,7 @@ static inline int32_t ykq_sat_to(int64_t a, int64_t lim, uint32_t *n)
 static inline int32_t ykq_sat(int64_t a, uint32_t *n)
 {
     const int32_t lo = (int32_t)(uint32_t)(uint64_t)a;
-    if ((int32_t)((uint64_t)a >> 32) == (lo >> 31) && lo != INT32_MIN) {
+    if ((int32_t)((uint64_t)a >> 32) == (lo < 0 ? -1 : 0) && lo != INT32_MIN) {
         return lo;
     }
     ++*n;
@@ -117,7 +118,7 @@ static void ykq_modal_step(int np, int nr, int nd, const int32_t *re, const int3
                            const int32_t *b1, int32_t s1, const int32_t *b2, int32_t s2,
                            int64_t *tmp, uint32_t *nsat)
 {
-    int i, j;
+    int i;
     for (i = 0; i < np; ++i) {
         const int32_t xe = x[2 * i];
         const int32_t xo = x[2 * i + 1];
@@ -141,6 +142,7 @@ static void ykq_modal_step(int np, int nr, int nd, const int32_t *re, const int3
         const int k = 2 * np + nr;
         for (i = 0; i < nd; ++i) {
             int64_t v = YKQ_MUL(b1[k + i], s1);
+            int j;
             for (j = 0; j < nd; ++j) {
                 v += YKQ_MUL(dense[i * nd + j], x[k + j]);
             }

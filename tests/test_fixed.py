@@ -29,7 +29,7 @@ def qdesign(tmp_path_factory):
         """quick: formats from half a second of case one only (for the bit-exactness of a
         variant, where what the formats are does not matter)."""
         d = D.load_design(example, dict(ov))
-        _, h = emit.serialize(d, "float64")
+        h = fixed.plan_key(d)
         division = d.config["fixed_point"]["division"]
         seconds, names = (0.5, ("case1",)) if quick else (2.0, None)
         path = folder / f"{h}-{division}-{quick}.pickle"
@@ -220,3 +220,53 @@ def test_plan_cache_round_trips_and_survives_damage(tmp_path, monkeypatch):
     files[0].write_text("{not json")
     third = fixed.plan(d, seconds=0.5, scenarios=("case1",))
     assert third["SH"] == fresh["SH"]
+
+
+SANITIZE_Q31 = r"""
+#include <stdint.h>
+#include <stdio.h>
+#include "strut.h"
+int main(void) {
+    strut_t s;
+    uint32_t x = 12345u;
+    long k;
+    strut_init(&s);
+    for (k = 0; k < 40000; ++k) {
+        int32_t y;
+        x = x * 1664525u + 1013904223u;
+        /* full scale both ways, beyond the limit, the no-measurement word and small values */
+        switch ((x >> 28) & 7u) {
+        case 0: y = STRUT_Y_NONE; break;
+        case 1: y = 2147483647; break;
+        case 2: y = -2147483647; break;
+        case 3: y = (k & 64) ? 1342177280 : -1342177280; break;
+        default: y = (int32_t)(x >> 8) - (1 << 23); break;
+        }
+        if (k == 20000) strut_set_adaptation(&s, STRUT_ADAPT_FROZEN);
+        if (k == 30000) { strut_set_adaptation(&s, STRUT_ADAPT_ON); strut_reset_adaptation(&s); }
+        strut_update(&s, y);
+        (void)strut_output(&s);
+    }
+    printf("%u %u\n", (unsigned)s.n_qsat, (unsigned)s.status);
+    return 0;
+}
+"""
+
+
+def test_no_undefined_behaviour_under_sanitizers(qdesign, tmp_path):
+    """Every sum stays inside 64 bits and every shift is defined: the q31 C under
+    AddressSanitizer and UndefinedBehaviorSanitizer (signed overflow traps) on 40 000 samples
+    of full-scale, out-of-range and missing measurements."""
+    d, _ = qdesign("strut")
+    out = tmp_path / "g"
+    emit.generate(d, out, "q31")
+    main = tmp_path / "main.c"
+    main.write_text(SANITIZE_Q31)
+    exe = tmp_path / "t"
+    subprocess.run(["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                    "-I", str(out), str(main), str(out / "strut.c"), "-o", str(exe)], check=True)
+    p = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "runtime error" not in p.stderr
+    n_qsat, status = map(int, p.stdout.split())
+    assert n_qsat > 0 and status & fixed.STATUS_Q_SATURATED   # the run did reach the formats' limits

@@ -294,15 +294,24 @@ def _dot_words(vals, n_extra, what, limit=None):
 _PLANS = {}
 
 
+def plan_key(design):
+    """The hash a plan is cached under: the float64 design without its name (a renamed or
+    prefixed design has the same plan)."""
+    import hashlib
+    import json
+    from .emit import serialize
+    doc = {k: v for k, v in serialize(design, "float64")[0].items() if k != "name"}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
 def plan(design, division=None, seconds=2.0, scenarios=None):
     """The q31 plan of a design: formats, shifts and words (cached per design content and
     division: the range simulation behind it takes seconds). ``division``: the reciprocal of
     the U-D update, by Newton's iteration or one integer division (default: the design file's
     fixed_point.division). ``scenarios``: the runs the ranges come from (default: the design's
     scenarios and the fault scenarios)."""
-    from .emit import serialize
     division = division or design.config.get("fixed_point", {}).get("division", "newton")
-    _, h = serialize(design, "float64")
+    h = plan_key(design)
     key = (h, division, seconds, None if scenarios is None else tuple(scenarios))
     if key not in _PLANS:
         if len(_PLANS) >= 8:
