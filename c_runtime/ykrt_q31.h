@@ -25,8 +25,8 @@ typedef char ykq_arithmetic_shift_check[((-1 >> 1) == -1 && ((int64_t)-3 >> 1) =
 
 /* The generated NAME.c defines the fraction bits of the linear parts' poles (YKQ_FA) and of
    the basis bank's constants (YKQ_FK): one constant shift each. */
-#if !defined(YKQ_FA) || !defined(YKQ_FK)
-#error "define YKQ_FA and YKQ_FK before including ykrt_q31.h"
+#if !defined(YKQ_FA) || !defined(YKQ_FK) || !defined(YKQ_F_U)
+#error "define YKQ_FA, YKQ_FK and the U-D formats (YKQ_F_U ...) before including ykrt_q31.h"
 #endif
 
 #if defined(__clang__)
@@ -313,13 +313,15 @@ static inline int32_t ykq_recip(int32_t b, int fb)
  * Bierman's U-D update on words (generator/codegen/fixed.py, QRegulator._ud, is the
  * specification): per j, f_j = phi_j + sum U_ij phi_i, g_j = D_j f_j, beta' = beta + f_j g_j,
  * inv' = 1/beta', D_j = min(D_j (beta inv') il, d_max), mu = -f_j inv, U_ij += k_i mu,
- * k_i += U_ij(old) g_j, k_j = g_j; K = k inv_n. The formats' fraction bits are the
- * arguments ff..fb; u_lim keeps U's words within the guard of the f sums.
+ * k_i += U_ij(old) g_j, k_j = g_j; K = k inv_n. The formats' fraction bits are YKQ_F_*;
+ * u_lim keeps U's words within the guard of the f sums.
  */
 static void ykq_ud_update(int n, int32_t *U, int32_t *D, const int32_t *phi, int32_t il,
-                          int32_t d_max, int fu, int fphi, int ff, int fd, int fg, int fb,
-                          int32_t u_lim, int32_t *k, uint32_t *nsat)
+                          int32_t d_max, int32_t u_lim, int32_t *k, uint32_t *nsat)
 {
+    /* the formats' fraction bits, constants of the design (a 32-bit core then shifts the
+       64-bit sums without a library call) */
+    const int fu = YKQ_F_U, fphi = YKQ_F_PHI, ff = YKQ_F_F, fd = YKQ_F_D, fg = YKQ_F_G, fb = YKQ_F_BETA;
     int32_t beta = (int32_t)1 << fb;
     int32_t inv = (int32_t)1 << 30;
     int i, j;

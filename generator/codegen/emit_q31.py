@@ -80,8 +80,7 @@ def context(design, P, NAME, name):
         arrays.append(dict(name="reg_targets", **_body(P["reg_targets"])))
     consts = [{"name": "sh_" + k.lower(), "value": str(v)} for k, v in S.items()]
     ints = {"umax_u": P["UMAX_u"], "umax_yq": P["UMAX_yq"], "ymax": P["YMAX"], "tmax": P["TMAX"],
-            "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"],
-            "f_u": F["U"], "f_phi": F["phi"], "f_f": F["f"], "f_d": F["D"], "f_g": F["g"], "f_beta": F["beta"]}
+            "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"]}
     ints.update(P["bank_consts"])
     if P["vf"]:
         ints.update(il_min=P["IL_MIN"], vf_a=P["VF_A"], vf_g=P["VF_G"])
@@ -94,7 +93,8 @@ def context(design, P, NAME, name):
         consts += [{"name": "sv_" + k, "value": f"{P['sv_' + k]}u"} for k in
                    ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows")]
     q = {"F_y": F["y"], "F_u": F["u"], "F_theta": F["theta"]}
-    return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True, fa=P["FA"], fk=P["FK"],
+    ud = [("U", F["U"]), ("PHI", F["phi"]), ("F", F["f"]), ("D", F["D"]), ("G", F["g"]), ("BETA", F["beta"])]
+    return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True, fa=P["FA"], fk=P["FK"], ud_formats=ud,
                 tmp_size=max([1] + [part["tmp"] for part in linear]),
                 vf_s0=str(int(P["VF_S0"])) if P["vf"] else "0", division=P["division"],
                 newton_c1=fixed.NEWTON_C1, newton_c2=fixed.NEWTON_C2, version=__version__)
