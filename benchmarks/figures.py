@@ -74,12 +74,13 @@ def _hinf(name):
     return json.dumps(doc), doc
 
 
-def _spec(name):
+def _spec(name, precision="float32"):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import bench_gipsa_spec
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        doc = bench_gipsa_spec.main([name, "--no-robustness", "--processes", "1", "--engine", "c"])
+        doc = bench_gipsa_spec.main([name, "--no-robustness", "--processes", "1", "--engine", "c",
+                                     "--precision", precision])
     return buf.getvalue(), doc
 
 
@@ -158,6 +159,8 @@ SOURCES = {
     "mismatch-strut": lambda: _bench("bench_mismatch", ["strut", "--no-central"]),
     "hexapod": lambda: _bench("bench_hexapod", []),
     "rtl-strut": lambda: _cli(["size", "strut", "--target", "vexriscv-rtl", "--seconds", "0.01"]),
+    "rtl-q31": lambda: _cli(["size", "strut", "--precision", "q31", "--target", "vexriscv-rtl", "--seconds", "0.01"]),
+    "spec-gipsa-q31": lambda: _spec("gipsa", "q31"),
     "ranges-strut": lambda: _cli(["ranges", "strut", "--scenario", "case1", "--seconds", "2"]),
     "ranges-q31": lambda: _cli(["ranges", "strut", "--precision", "q31"]),
     "fixed": lambda: _bench("bench_fixed", []),

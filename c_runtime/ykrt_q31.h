@@ -269,17 +269,20 @@ static int ykq_delay_adv(int len, int32_t r, int32_t *buf, int head)
 }
 #endif /* YKRT_DELAY */
 
-/* Count leading zeros of a positive word (no builtin needed: a core without CLZ gets this). */
+/* Leading zeros of a positive word: the instruction where the core has one (Armv7-M and
+   later), else a binary search, so that no core needs a library routine for it. */
 static inline int ykq_clz(uint32_t v)
 {
-#if defined(__GNUC__) || defined(__clang__)
+#if (defined(__GNUC__) || defined(__clang__)) && (defined(__ARM_FEATURE_CLZ) || defined(__riscv_zbb) || \
+    defined(__x86_64__) || defined(__aarch64__))
     return __builtin_clz(v);
 #else
     int n = 0;
-    while (!(v & 0x80000000u)) {
-        v <<= 1;
-        ++n;
-    }
+    if (!(v & 0xFFFF0000u)) { n += 16; v <<= 16; }
+    if (!(v & 0xFF000000u)) { n += 8; v <<= 8; }
+    if (!(v & 0xF0000000u)) { n += 4; v <<= 4; }
+    if (!(v & 0xC0000000u)) { n += 2; v <<= 2; }
+    if (!(v & 0x80000000u)) { n += 1; }
     return n;
 #endif
 }

@@ -26,6 +26,16 @@ def test_rtl_cycles_bit_exact_and_calibrated(figure_source):
     assert doc["rtl_cpi"] > 1.0
 
 
+@needs_rtl
+def test_rtl_runs_the_q31_regulator_bit_exact(figure_source):
+    """The fixed-point firmware on the same core: every command word the integer reference's,
+    and the calibration of the estimate against the RTL measured for that code too."""
+    doc = figure_source("rtl-q31")[1]["rtl"]
+    assert doc["precision"] == "q31"
+    assert doc["bit_exact"] and doc["samples"] == 20, doc["mismatch"]
+    assert doc["calibrated_error"] < 0.15 and doc["rtl_cpi"] > 1.0
+
+
 def test_without_verilator_the_rtl_target_says_what_is_missing(monkeypatch, capsys):
     monkeypatch.setattr(rtl.shutil, "which", lambda name: None)
     assert main(["size", "strut", "--target", "vexriscv-rtl"]) == 2

@@ -125,9 +125,10 @@ def build_image(p, gen_dir, name, workdir, toolchain="zig", harness=None, units=
     flags = COMMON + ["-fno-unwind-tables", "-fno-asynchronous-unwind-tables", "-I", str(gen_dir)]
     if toolchain == "zig":
         flags += ["-fstack-size-section", "-Wl,-e,ykh_init", "-Wl,-u,ykh_update", "-Wl,-u,ykh_output"]
-        if p.has_fpu and p.precision != "q31":
+        if p.has_fpu and (p.precision != "q31" or "#define YKQ_NEWTON" in (Path(gen_dir) / f"{name}.c").read_text()):
             # nothing to link from a library: without it zig does not build its compiler-rt for the
-            # target first (about 15 s the first time for each target); a soft-float core needs it
+            # target first (about 15 s the first time for each target); a soft-float core needs it,
+            # and so does q31's 64-bit division (fixed_point.division = "divide")
             flags.append("-nostdlib")
     else:
         flags += ["-fstack-usage", "-fno-tree-loop-distribute-patterns", "-nostdlib", "-Wl,-e,ykh_init",

@@ -28,7 +28,8 @@ from ..errors import YkgenError
 from .profiles import COMMON, PROFILES, compiler_command
 
 TARGET = "vexriscv-rtl"
-DESCRIPTION = "VexRiscv RV32IMAC soft-core with caches (LiteX IMAC), its RTL simulated by Verilator (float32, soft)"
+DESCRIPTION = ("VexRiscv RV32IMAC soft-core with caches (LiteX IMAC), its RTL simulated by Verilator (float32, soft, "
+               "or q31)")
 CLOCK_HZ = 100e6
 #: at most this many samples on the RTL (about 0.15 s of simulation each for the strut)
 MAX_SAMPLES = 200
@@ -69,8 +70,8 @@ SECTIONS
 
 MAIN = """#include <stdint.h>
 #include "{name}.h"
-#define ADC (*(volatile float *)0xF0000000u)
-#define DAC (*(volatile float *)0xF0000004u)
+#define ADC (*(volatile {name}_real_t *)0xF0000000u)
+#define DAC (*(volatile {name}_real_t *)0xF0000004u)
 #define MARK (*(volatile uint32_t *)0xF0000008u)
 {name}_t ykr_state;
 /* the trap vector the firmware example's start.S installs: no trap is expected here */
@@ -83,7 +84,7 @@ int main(void)
 {{
     {name}_init(&ykr_state);
     for (;;) {{
-        float y = ADC;   /* waits for the sampling instant */
+        {name}_real_t y = ADC;   /* waits for the sampling instant */
         MARK = 1u;
         {name}_update(&ykr_state, y);
         DAC = {name}_output(&ykr_state);
@@ -184,32 +185,42 @@ def image(elf):
     return bytes(mem)
 
 
+def _precision(design):
+    """The core has no FPU: float32 in software, or the design's q31."""
+    return "q31" if design.precision == "q31" else "float32"
+
+
 def run(design, scenario="case1", samples=40, clock_hz=100e6, toolchain="zig"):
     """The regulator on the RTL core for ``samples`` samples of the scenario: per-sample
     cycles, and whether every command equals the reference's as bits."""
     from ..analysis import simulate as sim
     from ..codegen import emit
-    from ..codegen.reference import Regulator
-    from ..design.assembly import coefficients
     import copy
     d = copy.copy(design)
-    d.precision = "float32"
+    prec = d.precision = _precision(design)
     exe = simulator()
     sc = sim.scenario(d, scenario)
     sc = sim.shortened(sc, samples / d.plant.fs)
     ys, us = [], []
+    if prec == "q31":
+        from ..codegen.fixed import word_of
 
-    def log(k, y, reg):
-        ys.append(float(np.float32(y)))
-        us.append(np.float32(reg.output()))
-    sim.run(d, sc, "float32", regulator=Regulator(coefficients(d), "float32"), on_sample=log)
+        def log(k, y, reg):
+            # the converters' registers hold the measurement's and the command's words
+            ys.append(word_of(y, reg.F["y"]))
+            us.append(reg.output_word() & 0xFFFFFFFF)
+    else:
+        def log(k, y, reg):
+            ys.append(float(np.float32(y)))
+            us.append(int(np.float32(reg.output()).view(np.uint32)))
+    sim.run(d, sc, prec, regulator=sim.new_regulator(d, prec), on_sample=log)
     ys, us = ys[:samples], us[:samples]
     with tempfile.TemporaryDirectory(prefix="ykgen-rtl-") as tmp:
         t = Path(tmp)
-        emit.generate(d, t / "gen", "float32")
+        emit.generate(d, t / "gen", prec)
         elf = firmware(t / "gen", d.name, t, toolchain)
         (t / "mem.bin").write_bytes(image(elf))
-        (t / "ys.bin").write_bytes(struct.pack(f"<{len(ys)}f", *ys))
+        (t / "ys.bin").write_bytes(struct.pack(f"<{len(ys)}{'i' if prec == 'q31' else 'f'}", *ys))
         period = int(round(clock_hz / d.plant.fs))
         r = subprocess.run([str(exe), str(t / "mem.bin"), str(t / "ys.bin"), str(t / "out.txt"), str(period)],
                            capture_output=True, text=True)
@@ -218,9 +229,9 @@ def run(design, scenario="case1", samples=40, clock_hz=100e6, toolchain="zig"):
         rows = [line.split() for line in (t / "out.txt").read_text().splitlines()]
     cycles = np.array([int(a) for a, _ in rows])
     dac = np.array([int(b) for _, b in rows], np.uint32)
-    ref = np.array(us, np.float32).view(np.uint32)
+    ref = np.array(us, np.uint32)
     bad = np.nonzero(dac != ref[:len(dac)])[0]
-    return {"core": "VexRiscv (LiteX IMAC configuration, RV32IMAC, I$ and D$)", "simulator": "Verilator",
+    return {"core": "VexRiscv (LiteX IMAC configuration, RV32IMAC, I$ and D$)", "simulator": "Verilator", "precision": prec,
             "samples": int(len(cycles)), "cycles": cycles.tolist(),
             "cycles_max": int(cycles.max()), "cycles_median": float(np.median(cycles)),
             "clock_hz": clock_hz, "period_fraction": float(cycles.max() * d.plant.fs / clock_hz),
@@ -240,21 +251,20 @@ def compare(design, scenario="case1", samples=40, clock_hz=100e6, toolchain="zig
     from ..codegen import emit, verify
     from ..design.assembly import coefficients
     from ..analysis import simulate as sim
-    from ..codegen.reference import Regulator
     d = copy.copy(design)
-    d.precision = "float32"
+    prec = d.precision = _precision(design)
     rt = run(d, scenario, samples, clock_hz, toolchain)
     sc = sim.shortened(sim.scenario(d, scenario), samples / d.plant.fs)
     ys = []
-    sim.run(d, sc, "float32", regulator=Regulator(coefficients(d), "float32"),
-            on_sample=lambda k, y, reg: ys.append(y))
-    p = PROFILES["rv32imac"]
+    sim.run(d, sc, prec, regulator=sim.new_regulator(d, prec), on_sample=lambda k, y, reg: ys.append(y))
+    p = copy.copy(PROFILES["rv32imac"])
+    p.precision = prec
     with tempfile.TemporaryDirectory(prefix="ykgen-rtl-") as tmp:
         gen = Path(tmp) / "gen"
-        emit.generate(d, gen, "float32")
+        emit.generate(d, gen, prec)
         dm = verify._dims((gen / f"{d.name}.h").read_text(), d.name.upper())
         emu = Emulator(build_image(p, gen, d.name, tmp, toolchain), p)
-        treg = TargetRegulator(emu, d.name, "float32", dm, verify.delay_length(coefficients(d)["basis"]))
+        treg = TargetRegulator(emu, d.name, prec, dm, verify.delay_length(coefficients(d)["basis"]))
         for y in ys[:samples]:
             treg.update(y)
     est = np.array(treg.update_cycles) + np.array(treg.output_cycles)
@@ -272,7 +282,8 @@ def compare(design, scenario="case1", samples=40, clock_hz=100e6, toolchain="zig
 
 
 def summary(r, scenario):
-    return (f"{TARGET}: {r['core']}, simulated by {r['simulator']} at {r['clock_hz'] / 1e6:g} MHz, {r['samples']} "
+    return (f"{TARGET}: {r['core']}, {r.get('precision', 'float32')}, simulated by {r['simulator']} at "
+            f"{r['clock_hz'] / 1e6:g} MHz, {r['samples']} "
             f"samples of {scenario}: cycles a sample (update + output) median {r['cycles_median']:.0f}, max "
             f"{r['cycles_max']} ({100 * r['period_fraction']:.2f} % of the period); the emulator's rv32imac estimate on "
             f"the same samples: median {r['estimate_median']:.0f} (CPI {r['estimate_cpi']:.3f} against the RTL's "

@@ -140,7 +140,7 @@ def image_sizes(emu, prefixes):
             continue
         sect = emu.section_names.get(shndx, "") if isinstance(shndx, int) else ""
         if typ == "STT_FUNC":
-            if name.startswith(tuple(prefixes) + ("ykrt_",)):
+            if name.startswith(tuple(prefixes) + ("ykrt_", "ykq_")):
                 code += size
             elif not name.startswith("ykh_"):
                 lib += size
