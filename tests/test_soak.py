@@ -1,6 +1,8 @@
 """Soak: 10 million samples of the compiled step with randomly scheduled faults
 (tests/c/soak.c), and the theta-bound safeguard, bit for bit against the reference."""
 import subprocess
+
+import pytest
 from pathlib import Path
 
 from ykgen.design import assembly as D
@@ -57,11 +59,13 @@ def _plant_header(G):
         "#define PLANT_C_X(x) plant_y(x)", ""])
 
 
-def test_closed_loop_soak_ten_million_samples_without_a_supervisor_step(tmp_path):
+@pytest.mark.parametrize("precision", ["float32", "q31"])
+def test_closed_loop_soak_ten_million_samples_without_a_supervisor_step(tmp_path, precision):
     """10 million samples in closed loop on the design model with invalid measurements, abrupt
     changes of the tones and long silences, but no plant fault (tests/c/soak_loop.c): every
-    state finite, the invalid measurements counted, and the supervisor takes no step."""
-    d = D.load_design("strut", {"name": "soak"})
+    state finite, the invalid measurements counted, and the supervisor takes no step; in q31,
+    no word clipped beyond the spikes' own (the measurement's saturation is not a clip)."""
+    d = D.load_design("strut", {"name": "soak", "precision": precision})
     out = tmp_path / "g"
     emit.generate(d, out)
     (tmp_path / "plant.h").write_text(_plant_header(d.G))
@@ -76,4 +80,5 @@ def test_closed_loop_soak_ten_million_samples_without_a_supervisor_step(tmp_path
     # and the regulator did its work: the residual well below the disturbance (about 3 % of
     # the samples are in a fault with the command at 0, which alone bounds this near -15 dB)
     assert float(fig["residual_over_disturbance_db"]) < -10, p.stdout
+    assert int(fig["theta_resets"]) == 0 and int(fig["clipped_words"]) == 0, p.stdout
     print(p.stdout)

@@ -11,6 +11,27 @@ static double nrand(void) { double u = urand() + 1e-300, v = urand(); return sqr
 
 static int finite_all(const soak_real_t *x, int n) { int i; for (i = 0; i < n; ++i) { if (!((x[i] - x[i]) == 0)) return 0; } return 1; }
 
+/* The measurement into the regulator and the command out of it: volts in float, the words of
+   a q31 regulator (a NaN or an infinity is the no-measurement word, as a failed conversion). */
+#ifdef YKGEN_Q31
+static soak_real_t soak_in(double y)
+{
+    double w;
+    if (!((y - y) == 0)) return SOAK_Y_NONE;
+    w = floor(y * (double)(1LL << SOAK_Y_FRAC_BITS) + 0.5);
+    if (w > 2147483647.0) w = 2147483647.0;
+    if (w < -2147483647.0) w = -2147483647.0;
+    return (soak_real_t)w;
+}
+#define SOAK_IN(y) soak_in(y)
+#define SOAK_OUT(u) ((double)(u) / (double)(1LL << SOAK_U_FRAC_BITS))
+#define SOAK_QSAT(s) ((unsigned long)(s).n_qsat)
+#else
+#define SOAK_IN(y) ((soak_real_t)(y))
+#define SOAK_OUT(u) ((double)(u))
+#define SOAK_QSAT(s) 0ul
+#endif
+
 /* The invalid measurements both soaks schedule: kind 0 NaN, 1 an infinity, 2 a spike beyond the
    measurement limit on 1 % of the samples; y otherwise. *bad is set when the value is invalid. */
 static double invalid_measurement(int kind, double y, int *bad)

@@ -23,7 +23,7 @@ int main(int argc, char **argv)
     static soak_t s;
     soak_init(&s);
     for (k = 0; k < n; ++k) {
-        double u = (double)soak_output(&s), d = 0.0, y;
+        double u = SOAK_OUT(soak_output(&s)), d = 0.0, y;
         int bad = 0;
         if (k % 200000 == 0) {  /* every 100 s at 2 kHz: new tones and amplitudes, at once */
             for (q = 0; q < 3; ++q) { f[q] = 30 + 90 * urand(); amp[q] = 0.1 * urand(); }
@@ -51,7 +51,7 @@ int main(int argc, char **argv)
         invalid += bad;
         {
             uint32_t before = s.n_supervisor;
-            soak_update(&s, (soak_real_t)y);
+            soak_update(&s, SOAK_IN(y));
             if (argc > 2 && s.n_supervisor != before) {  /* with a second argument: say when and in what */
                 printf("step at sample %ld: level %lu, fault %d (%ld samples left)\n", k, (unsigned long)s.sv_level,
                        fault_left > 0 ? fault_kind : -1, fault_left);
@@ -70,8 +70,8 @@ int main(int argc, char **argv)
         }
     }
     printf("samples %ld faults %ld invalid %lu supervisor_steps %lu status 0x%lx level %lu theta_resets %lu "
-           "residual_over_disturbance_db %.2f max_abs_e %.4g\n",
+           "residual_over_disturbance_db %.2f max_abs_e %.4g clipped_words %lu\n",
            n, faults, (unsigned long)s.n_invalid, (unsigned long)s.n_supervisor, (unsigned long)s.status,
-           (unsigned long)s.sv_level, (unsigned long)s.n_resets, 10.0 * log10(sum_e2 / sum_d2), max_e);
+           (unsigned long)s.sv_level, (unsigned long)s.n_resets, 10.0 * log10(sum_e2 / sum_d2), max_e, SOAK_QSAT(s));
     return invalid == (long)s.n_invalid ? 0 : 1;
 }
