@@ -615,6 +615,13 @@ def _on_sigterm(signum, frame):
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    import os
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        # the shell's directory was removed under it: every relative path would fail later
+        print("ykgen: error: the current directory no longer exists; cd to an existing one", file=sys.stderr)
+        return 2
     previous = None
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)

@@ -348,3 +348,12 @@ def test_an_order_above_the_bound_is_refused(tmp_path, capsys):
     p = _write(tmp_path, BASE.format(plant='[plant.secondary]\nfile = "big.npz"', extra=""))
     code, _, err = run_here(capsys, "design", p)
     assert code == 2 and f"order 300 is above {MAX_ORDER}" in err and "plant.secondary" in err, err
+
+
+def test_a_removed_current_directory_is_one_line(tmp_path):
+    d = tmp_path / "gone"
+    d.mkdir()
+    p = subprocess.run(["sh", "-c", f'cd "{d}" && rmdir "{d}" && exec "{sys.executable}" -m ykgen.cli generate strut -o x'],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert p.stderr.strip() == "ykgen: error: the current directory no longer exists; cd to an existing one"
