@@ -5,6 +5,7 @@ sensor noise in closed loop. Prints one line a plant and form, then the totals; 
 nothing (tests/test_random_plants.py asserts on a subset).
 
     python benchmarks/bench_random_plants.py [N] [--first SEED] [--processes P]
+        [--precision float32|float64|q31]
 """
 import argparse
 import sys
@@ -25,9 +26,10 @@ SECONDS = 4.0
 ATTENUATION_DB = 20.0
 
 
-def trial(seed, form):
+def trial(seed, form, precision="float32"):
     """One plant in one form: a dict with the stage reached ('design', 'generate', 'verify',
-    'simulate' or 'ok'), the refusal's message if any, and the figures."""
+    'simulate' or 'ok'), the refusal's message if any, and the figures. q31 runs the compiled
+    C (bit-exact with its integer reference, which verify checks) and counts its clips."""
     from ykgen.design import assembly as D
     from ykgen.codegen import emit, verify as V
     from ykgen.analysis import simulate as S
@@ -43,7 +45,7 @@ def trial(seed, form):
     g = np.abs(ss.freqresp(tones))
     amp = float(min(TONE_AMPLITUDE, MAX_COMMAND_PER_TONE * np.min(g)))
     ov = {"youla.tones_hz": tones, "simulation.noise_std": NOISE_FRACTION * amp,
-          "simulation.tone_amplitude": amp, "name": f"rp{seed}"}
+          "simulation.tone_amplitude": amp, "name": f"rp{seed}", "precision": precision}
     t0 = time.perf_counter()
     try:
         d = D.from_model(model, overrides=ov, name=f"random {seed}")
@@ -58,7 +60,10 @@ def trial(seed, form):
                 return out
         out["stage"] = "simulate"
         sc = S.Scenario("tones", [tones], SECONDS, amp, noise_std=NOISE_FRACTION * amp, settle_s=2.0, seed=seed)
-        m = S.run(d, sc).metrics["segments"][0]
+        reg = V.compiled(d, "q31")() if precision == "q31" else None
+        m = S.run(d, sc, regulator=reg).metrics["segments"][0]
+        if reg is not None:
+            out["clipped_words"] = int(reg.s.n_qsat)
         out["attenuation_db"] = m["attenuation_db"]
         out["min_tone_suppression_db"] = m["min_tone_suppression_db"]
         if m["min_tone_suppression_db"] < ATTENUATION_DB:
@@ -74,20 +79,23 @@ def _job(args):
     return trial(*args)
 
 
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("n", nargs="?", type=int, default=200, help="plants (default: 200)")
     ap.add_argument("--first", type=int, default=0, help="first seed (default: 0)")
     ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--precision", choices=("float32", "float64", "q31"), default="float32")
     a = ap.parse_args(argv)
-    jobs = [(s, f) for s in range(a.first, a.first + a.n) for f in ("tf", "ss")]
+    jobs = [(s, f, a.precision) for s in range(a.first, a.first + a.n) for f in ("tf", "ss")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.processes) as pool:
         res = list(pool.map(_job, jobs))
     for r in res:
         figs = (f"{r['min_tone_suppression_db']:.1f} dB" if "min_tone_suppression_db" in r else "")
+        clip = f" clipped words {r['clipped_words']}" if "clipped_words" in r else ""
         print(f"seed {r['seed']:4d} {r['form']:2s} n={r['order']:2d} fs={r['fs']:6.0f} tones={r['tones']}: "
-              f"{r['stage']} {figs} {r['reason'][:150]}")
+              f"{r['stage']} {figs}{clip} {r['reason'][:150]}")
     counted = [r for r in res if r["stage"] != "skip"]
     ok = sum(r["stage"] == "ok" for r in counted)
     print(f"{ok} of {len(counted)} plant-forms design, generate, verify bit for bit and suppress every tone by "
