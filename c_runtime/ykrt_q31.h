@@ -343,7 +343,7 @@ static void ykq_ud_update(int n, int32_t *U, int32_t *D, const int32_t *phi, int
         }
         inv_new = ykq_recip(beta_new, fb);
         ratio = ykq_rnd(YKQ_MUL(beta, inv_new), fb);
-        d = ykq_rnd(YKQ_MUL(D[j], ratio), 30);
+        d = ykq_sat(ykq_rnd(YKQ_MUL(D[j], ratio), 30), nsat);
         d = ykq_sat(ykq_rnd(YKQ_MUL(d, il), 30), nsat);
         D[j] = (d <= d_max) ? (int32_t)d : d_max;
         mu = -ykq_sat(ykq_rnd(YKQ_MUL(fj, inv), 30), nsat);

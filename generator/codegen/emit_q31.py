@@ -83,7 +83,7 @@ def context(design, P, NAME, name):
             "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"]}
     ints.update(P["bank_consts"])
     if P["vf"]:
-        ints.update(il_min=P["IL_MIN"], vf_a=P["VF_A"], vf_g=P["VF_G"])
+        ints.update(il_min=P["IL_MIN"], vf_a=P["VF_A"], vf_g=P["VF_G"], vf_smax=P["VF_SMAX"])
     if P["sv"]:
         ints.update(kappa=P["KAPPA"], growth=P["GROWTH"], f_kappa=P["F_kappa"], floor=P["FLOOR"],
                     theta_watch=P["THETA_WATCH"])

@@ -400,8 +400,10 @@ def _build_plan(design, division="newton", seconds=2.0, scenarios=None):
     def pick(name, a, s):
         bound[name], origin[name] = _choose(a, s)
 
-    for k in ("eps", "xh", "xf", "r", "yq", "xv", "xc", "v", "c", "theta", "sv_sy"):
+    for k in ("eps", "xh", "xf", "r", "yq", "xv", "xc", "v", "c", "sv_sy"):
         pick(k, an.get(k), sim.get(k, 0.0))
+    # theta's format holds its restart bound, so that the q31 regulator restarts where float does
+    bound["theta"], origin["theta"] = float(cs["theta_max"]), "analytic"
     pick("fx", an_fx, sim["fx"])
     # one format for a bank's states and outputs (the Laguerre and Kautz sections' values and
     # outputs are of one size; the delay bank holds its input)
@@ -443,6 +445,10 @@ def _build_plan(design, division="newton", seconds=2.0, scenarios=None):
     F["U"] = min(F["U"] - gq, 30 - gq)
     F["k"] = F["g"]
     F["sv_s0"] = F["sv_sy"]
+    # the supervisor's y - c: any valid measurement less c
+    bound["ec"] = float(cs["y_max"]) + bound["c"]
+    origin["ec"] = "y's limit + c's bound"
+    F["ec"] = fmt_of(bound["ec"])
     F["vf_s"] = F.get("vf_s", 31)
     return _words(design, c0, cs, F, bound, origin, sim, scenarios, division)
 
@@ -492,7 +498,10 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
     P["UMAX_u"] = one(cs["u_max"], F["u"], "the command limit")
     P["UMAX_yq"] = one(cs["u_max"], F["yq"], "the command limit")
     P["YMAX"] = one(cs["y_max"], F["y"], "the measurement limit")
-    P["TMAX"] = one(min(cs["theta_max"], WMAX / 2.0 ** F["theta"]), F["theta"], "the theta bound")
+    # theta's words stay within the guard of the sums of nq products they enter: the restart
+    # bound is the float design's, or the format's guarded reach where that is smaller
+    th_lim = ((1 << (31 - guard(nq + 1))) - 1) * 2.0 ** -F["theta"]
+    P["TMAX"] = one(min(cs["theta_max"], th_lim), F["theta"], "the theta bound")
     P["P0"] = one(cs["p0"], F["D"], "p0")
     P["DMAX"] = one(cs["d_max"], F["D"], "d_max")
     P["F_il"] = F_ONE
@@ -505,6 +514,17 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
         P["F_vfg"] = qfmt(vf["g"])
         P["VF_G"] = one(vf["g"], P["F_vfg"], "the variable forgetting's gain")
         P["VF_S0"] = one(vf["s0"], F["vf_s"], "the variable forgetting's start")
+        # the power's word from which 1/lambda is at its largest: at and beyond it the product
+        # is not formed (it may not fit 64 bits), below it it stays small
+        sh = F["vf_s"] + P["F_vfg"] - F_ONE
+        lo, hi = 0, WMAX + 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if (1 << F_ONE) + rnd(mid * P["VF_G"], sh) > P["IL_MIN"]:
+                hi = mid
+            else:
+                lo = mid + 1
+        P["VF_SMAX"] = lo
     sv = cs.get("supervisor")
     P["sv"] = sv is not None
     if sv:
@@ -512,7 +532,7 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
         P["KAPPA"] = one(sv["kappa"], P["F_kappa"], "the supervisor's ratio")
         P["GROWTH"] = one(sv["growth"], P["F_kappa"], "the supervisor's growth")
         P["FLOOR"] = one(min(sv["floor"], WMAX / 2.0 ** F["sv_sy"]), F["sv_sy"], "the supervisor's floor")
-        P["THETA_WATCH"] = one(min(sv["theta_watch"], WMAX / 2.0 ** F["theta"]), F["theta"], "the supervisor's theta bound")
+        P["THETA_WATCH"] = one(min(sv["theta_watch"], th_lim), F["theta"], "the supervisor's theta bound")
         for k in ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows"):
             P["sv_" + k] = int(sv[k])
     # U's words stay within the guard of the sums they enter
@@ -539,7 +559,8 @@ def _shifts(P):
         "FX": P["F_obsF"] + F["xh"] - F["fx"], "U": F["yq"] - F["u"],
         "EPS_Y": F["y"] - Pc, "EPS": Pc - F["eps"],
         "V": P["F_t12C"] + F["xv"] - F["v"], "C": P["F_t12C"] + F["xc"] - F["c"],
-        "EC_Y": F["y"] - F["c"], "SV_Y2": 2 * F["y"] - F["sv_sy"], "SV_EC2": 2 * F["c"] - F["sv_s0"],
+        "EC_Y": F["y"] - F["ec"], "EC_C": F["c"] - F["ec"], "SV_Y2": 2 * F["y"] - F["sv_sy"],
+        "SV_EC2": 2 * F["ec"] - F["sv_s0"],
         "E0_T": F["e"] - Pe, "E0_Y": F["y"] - Pe, "E0_C": F["c"] - Pe,
         "TPHI": F["theta"] + F["phi"] - Pe, "ET": Pe - F["e"], "THETA": F["k"] + F["e"] - F["theta"],
         "VF_Y2": 2 * F["y"] - F["vf_s"],
@@ -695,7 +716,9 @@ class QRegulator:
         return self.satv(rnd(acc, w["FA"]))
 
     def dot(self, a, x):
-        return int(np.sum(a * x)) if a.size else 0
+        # each product fits 64 bits; the sum in Python ints, exact: a sum beyond 64 bits (which
+        # the guard bits rule out) would then differ from the C, and verify would say so
+        return sum((a * x).tolist()) if a.size else 0
 
     # -- the banks: one format for a bank's states and outputs --
     def bank_out(self, st, s_in, shift):
@@ -899,7 +922,7 @@ class QRegulator:
                 beta_new = 1 << Fb
             inv_new = self.recip(beta_new, Fb)
             ratio = rnd(beta * inv_new, Fb)
-            d = rnd(D[j] * ratio, F_ONE)
+            d = self.sat(rnd(D[j] * ratio, F_ONE))
             d = self.sat(rnd(d * il, F_ONE))
             D[j] = d if d <= P["DMAX"] else P["DMAX"]
             mu = -self.sat(rnd(fj * inv, F_ONE))
@@ -942,7 +965,7 @@ class QRegulator:
         psi_v = self.bank_out(self.bank_v, v, S["BANK_V"])
         phi = -psi_v
         if self.sv:
-            ec = self.sat(rnd(y, S["EC_Y"]) - c)
+            ec = self.sat(rnd(y, S["EC_Y"]) - rnd(c, S["EC_C"]))
             self.sv_sy = self.sat(self.sv_sy + rnd(y * y, S["SV_Y2"]))
             self.sv_s0 = self.sat(self.sv_s0 + rnd(ec * ec, S["SV_EC2"]))
             self.sv_n += 1
@@ -963,7 +986,10 @@ class QRegulator:
             et = self.sat(rnd(e0 - tp, S["ET"]))
             il = P["IL"]
             if self.vf:
-                il = (1 << F_ONE) + rnd(self.vf_s * P["VF_G"], S["VF_G"])
+                if self.vf_s >= P["VF_SMAX"]:
+                    il = P["IL_MIN"]
+                else:
+                    il = (1 << F_ONE) + rnd(self.vf_s * P["VF_G"], S["VF_G"])
                 if il < P["IL"]:
                     il = P["IL"]
                 if il > P["IL_MIN"]:
@@ -1053,6 +1079,7 @@ SIGNAL_NAMES = {
     "c": "T12 y_Q", "bank_v": "basis bank on v, phi", "e": "a-priori error", "theta": "theta",
     "U": "U-D factor U", "D": "U-D factor D", "f": "U-D f = U^T phi", "g": "U-D gains g, k",
     "beta": "U-D beta", "vf_s": "residual power (variable forgetting)", "sv_sy": "supervisor sums",
+    "ec": "supervisor's y - c",
 }
 
 
