@@ -81,7 +81,11 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_the_emitted_excitation", "test_engine_c_gives", "test_acceptance_on_the_coupled",
               "test_a_coupling_that_breaks", "test_without_coupling_each_channel", "test_platform_unit_bit_exact",
               "test_rtl_cycles", "test_platform_unit_compiles", "test_cli_platform_commands",
-              "test_the_report_and_its_formats", "test_analytic_bounds_hold")
+              "test_the_report_and_its_formats", "test_analytic_bounds_hold",
+              # q31: what needs the strut's plan (its range runs) or long runs of the integer reference
+              "test_bit_exact_host_strut", "test_bit_exact_every_basis", "test_formats_hold_runs",
+              "test_q31_generate_and_verify", "test_a_random_plant_in_q31", "test_no_undefined_behaviour",
+              "test_saturates_and_counts", "test_formats_follow_the_design", "test_rtl_runs_the_q31")
 
 
 def pytest_collection_modifyitems(config, items):
