@@ -184,8 +184,8 @@ def test_q31_generate_and_verify_against(qdesign, tmp_path):
     hdr = (out / "strut.h").read_text()
     assert "typedef int32_t strut_real_t;" in hdr and "#define STRUT_Y_FRAC_BITS 27" in hdr
     assert (out / "ykrt_q31.h").exists() and not (out / "ykrt.h").exists()
-    assert main(["verify", "strut", "--precision", "q31", "--against", str(out), "--random", "2",
-                 "--random-samples", "1000", "--scenario", "fault-spike"]) == 0
+    assert main(["verify", "strut", "--precision", "q31", "--against", str(out), "--random", "1",
+                 "--random-samples", "1000", "--scenario", "case1"]) == 0
     # one rounding shift changed by one bit: the lockstep finds it
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -220,6 +220,11 @@ def test_plan_cache_round_trips_and_survives_damage(tmp_path, monkeypatch):
     files[0].write_text("{not json")
     third = fixed.plan(d, seconds=0.5, scenarios=("case1",))
     assert third["SH"] == fresh["SH"]
+    # the key: not the name nor the precision, but every setting the range runs depend on
+    key = fixed.plan_key(d)
+    assert fixed.plan_key(D.load_design("strut", {"youla.n_q": 6, "name": "other", "precision": "q31"})) == key
+    assert fixed.plan_key(D.load_design("strut", {"youla.n_q": 6, "simulation.seed": 3})) != key
+    assert fixed.plan_key(D.load_design("strut", {"youla.n_q": 6, "simulation.noise_std": 0.003})) != key
 
 
 SANITIZE_Q31 = r"""

@@ -295,13 +295,16 @@ _PLANS = {}
 
 
 def plan_key(design):
-    """The hash a plan is cached under: the float64 design without its name (a renamed or
-    prefixed design has the same plan)."""
+    """The hash a plan is cached under: the float64 design and the design file's settings (its
+    scenarios and simulation settings make the range runs), without the design's name (a
+    renamed or prefixed design has the same plan)."""
     import hashlib
     import json
     from .emit import serialize
     doc = {k: v for k, v in serialize(design, "float64")[0].items() if k != "name"}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    cfg = {k: v for k, v in design.config.items() if k not in ("name", "precision")}
+    text = json.dumps([doc, cfg, design.plant.name], sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def plan(design, division=None, seconds=2.0, scenarios=None):
