@@ -165,7 +165,8 @@ SOURCES = {
     "ranges-q31": lambda: _cli(["ranges", "strut", "--precision", "q31"]),
     "fixed": lambda: _bench("bench_fixed", []),
     "size-q31": lambda: _cli(["size", "strut", "--precision", "q31", "--seconds", "0.05", "--no-compare"]
-                             + [a for t in ("cortex-m0plus", "rv32imac", "rv32imf", "cortex-m4f") for a in ("--target", t)]),
+                             + [a for t in ("cortex-m0plus", "rv32imac", "rv32imf", "cortex-m4f", "cortex-m7d")
+                                for a in ("--target", t)]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
 }
 

@@ -291,3 +291,32 @@ def test_a_random_plant_in_q31():
     assert q["stage"] == "ok", q
     assert q["clipped_words"] == 0
     assert q["min_tone_suppression_db"] >= B.ATTENUATION_DB and q["attenuation_db"] < -20
+
+
+@pytest.mark.parametrize("name, seconds", [("fault-stuck", 4.0), ("fault-spike", 4.0), ("fault-saturation", 5.5),
+                                           ("fault-jumps", 2.0)])
+def test_bit_exact_fault_scenarios(qdesign, tmp_path, name, seconds):
+    """The fault scenarios, each to half a second after its fault (the saturation burst with
+    its fault-free twin, which sets the burst's size), the C against the reference."""
+    d, _ = qdesign("strut")
+    make = _compiled(d, tmp_path)
+    sc = sim.shortened(sim.scenario(d, name), seconds)
+    rep = verify.Report("q31")
+    ref = fixed.regulator(d)
+    ls = verify.Lockstep(make(), ref, rep, name)
+    if sc.faults:
+        sim.fault_run(d, sc, "q31", regulator=ref, on_sample=ls.step)
+    else:
+        sim.run(d, sc, "q31", regulator=ref, on_sample=ls.step)
+    assert rep.ok, rep.mismatch
+    assert ls.samples == int(round(seconds * d.plant.fs))
+
+
+def test_gipsa_on_a_core_without_fpu(qdesign):
+    """The other built-in plant in q31 on Cortex-M0+ (emulated): bit-exact."""
+    from ykgen.targets import sizing
+    d, _ = qdesign("gipsa")
+    d.precision = "q31"
+    row = sizing.size_target(d, "cortex-m0plus", seconds=0.02)
+    assert row["precision"] == "q31" and row["bit_exact"], row["mismatch"]
+    assert row["library_bytes"] < 1024      # no soft float: the compiler's 64-bit shifts at most
