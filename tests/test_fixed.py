@@ -46,10 +46,17 @@ def qdesign(tmp_path_factory):
     return get
 
 
-def _compiled(d, tmp_path, seconds=2.0):
+def _compiled(d, tmp_path):
     emit.generate(d, tmp_path / "g", "q31")
     ffi, lib, dm = verify.build(tmp_path / "g", d.name)
     return lambda: verify.CRegulator(ffi, lib, dm, d.name, "q31", verify.delay_length(D.coefficients(d)["basis"]))
+
+
+@pytest.fixture(scope="session")
+def strut_q31(qdesign, tmp_path_factory):
+    """The strut's q31 design and its compiled C, once per worker."""
+    d, _ = qdesign("strut")
+    return d, _compiled(d, tmp_path_factory.mktemp("strut-q31"))
 
 
 def _lockstep(d, make_c, ys, name="run"):
@@ -93,9 +100,8 @@ def test_formats_follow_the_design(qdesign):
         assert np.max(rows) * 2.0 ** 31 < 2.0 ** 63, part
 
 
-def test_bit_exact_host_strut(qdesign, tmp_path):
-    d, _ = qdesign("strut")
-    make = _compiled(d, tmp_path)
+def test_bit_exact_host_strut(strut_q31):
+    d, make = strut_q31
     rng = np.random.default_rng(3)
     c = D.coefficients(d)
     for i in range(2):
@@ -128,30 +134,30 @@ def test_bit_exact_every_basis_and_form(qdesign, tmp_path, example, ov):
     assert rep.ok, rep.mismatch
 
 
-def test_saturates_and_counts_never_wraps(qdesign, tmp_path):
+def test_saturates_and_counts_never_wraps(strut_q31):
     """At and beyond the bounds: a full-scale square wave at the measurement limit, far beyond
     what the structure makes, clips words to their formats' limits; the C clips the same words
     at the same samples (bit for bit, the counters equal), and the command stays within its
     limit. The reference's clip is to the limit of the value's sign, counted once."""
-    d, P = qdesign("strut")
+    d, make = strut_q31
+    P = fixed.plan(d)
     q = fixed.QRegulator(P)
     assert q.sat(1 << 40) == fixed.WMAX and q.sat(-(1 << 40)) == -fixed.WMAX and q.n_qsat == 2
     assert q.sat(fixed.WMAX) == fixed.WMAX and q.n_qsat == 2
     y = P["YMAX"] * 2.0 ** -P["F"]["y"]
     ys = np.where((np.arange(6000) // 37) % 2 == 0, y, -y)
     ys[3000:3100] = 2 * y          # beyond the limit: rejected
-    rep, ref = _lockstep(d, _compiled(d, tmp_path), ys, "full scale")
+    rep, ref = _lockstep(d, make, ys, "full scale")
     assert rep.ok, rep.mismatch
     assert ref.n_qsat > 0 and ref.status & fixed.STATUS_Q_SATURATED
     assert abs(ref.u) <= P["UMAX_u"]
 
 
-def test_formats_hold_runs_they_were_not_chosen_from(qdesign, tmp_path):
+def test_formats_hold_runs_they_were_not_chosen_from(strut_q31):
     """The formats come from 2 s of each scenario at the design's seed; whole scenarios at
     another noise seed and a 30 % louder disturbance clip nothing (the compiled C, bit-exact
     with the reference, counts the clips)."""
-    d, P = qdesign("strut")
-    make = _compiled(d, tmp_path)
+    d, make = strut_q31
     d2 = D.load_design("strut", {"simulation.seed": 7, "simulation.tone_amplitude": 0.104})
     for name in ("case1", "case2"):
         reg = make()
@@ -295,11 +301,10 @@ def test_a_random_plant_in_q31():
 
 @pytest.mark.parametrize("name, seconds", [("fault-stuck", 4.0), ("fault-spike", 4.0), ("fault-saturation", 5.5),
                                            ("fault-jumps", 2.0)])
-def test_bit_exact_fault_scenarios(qdesign, tmp_path, name, seconds):
+def test_bit_exact_fault_scenarios(strut_q31, name, seconds):
     """The fault scenarios, each to half a second after its fault (the saturation burst with
     its fault-free twin, which sets the burst's size), the C against the reference."""
-    d, _ = qdesign("strut")
-    make = _compiled(d, tmp_path)
+    d, make = strut_q31
     sc = sim.shortened(sim.scenario(d, name), seconds)
     rep = verify.Report("q31")
     ref = fixed.regulator(d)
