@@ -25,9 +25,8 @@ import numpy as np
 
 from ..design.assembly import coefficients, linear_matrix
 from ..errors import YkgenError
-from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_SV_FALLBACK, STATUS_SV_HOLD,
-                        STATUS_SV_ROLLBACK, STATUS_THETA_RESET, SV_ARMED, SV_BAD, SV_FALLBACK, SV_GOOD,
-                        SV_HOLD, SV_NEUTRAL, SV_NONE, SV_ROLLBACK)
+from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET, SV_ARMED, SV_BAD,
+                        SV_GOOD, SV_NEUTRAL, SV_NONE, supervisor_step)
 
 #: a word beyond the signal's format was clipped (sticky, like the others)
 STATUS_Q_SATURATED = 0x40
@@ -802,6 +801,8 @@ class QRegulator:
         self.sv_pending = SV_NONE
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = P["sv_dwell_windows"] if self.sv else 0
+        self.sv_dwell_base = P.get("sv_dwell_windows", 0)
+        self.sv_dwell_max = P.get("sv_dwell_max_windows", 0)
         self.n_supervisor = 0
         self.eps = 0
         self._prepare()
@@ -872,35 +873,13 @@ class QRegulator:
         self.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
 
     def _act(self):
-        P = self.P
-        verdict, self.sv_pending = self.sv_pending, SV_NONE
-        if verdict == SV_BAD:
-            self.sv_timer = 0
-            if self.sv_level < SV_FALLBACK:
-                self.sv_level += 1
-                self.n_supervisor = (self.n_supervisor + 1) & 0xFFFFFFFF
-                if self.sv_level == SV_HOLD:
-                    self.status |= STATUS_SV_HOLD
-                elif self.sv_level == SV_ROLLBACK:
-                    self.th = self.theta_snap[self.sv_slot].copy()
-                    self.status |= STATUS_SV_ROLLBACK
-                else:
-                    self.th = np.zeros(self.n_q, np.int64)
-                    self.status |= STATUS_SV_FALLBACK
-            return
-        if verdict == SV_NEUTRAL:
-            return
-        self.sv_timer += 1
-        if self.sv_level == SV_ARMED:
-            self.sv_slot = (self.sv_slot + 1) % 3
-            if self.sv_timer >= 4 * self.sv_dwell:
-                self.sv_dwell = P["sv_dwell_windows"]
-        elif self.sv_timer >= self.sv_dwell:
-            if self.sv_level == SV_FALLBACK:
-                self.reset_adaptation()
-                self.sv_dwell = min(2 * self.sv_dwell, P["sv_dwell_max_windows"])
-            self.sv_level = SV_ARMED
-            self.sv_timer = 0
+        supervisor_step(self)
+
+    def _theta_rollback(self):
+        self.th = self.theta_snap[self.sv_slot].copy()
+
+    def _theta_zero(self):
+        self.th = np.zeros(self.n_q, np.int64)
 
     def _ud(self, phi, il):
         """Bierman's U-D update on words (the float order of design/rls.py, with the D update

@@ -65,6 +65,43 @@ def _rows_dot(M, x):
     return acc
 
 
+def supervisor_step(reg):
+    """The supervisor's step on the last window's verdict (docs/robustness.md), for the float
+    and the q31 references alike: the control flow is the same, and only theta's rollback and
+    zeroing (``reg._theta_rollback()``, ``reg._theta_zero()``) depend on the working type."""
+    verdict, reg.sv_pending = reg.sv_pending, SV_NONE
+    if verdict == SV_BAD:
+        reg.sv_timer = 0
+        if reg.sv_level < SV_FALLBACK:
+            reg.sv_level += 1
+            reg.n_supervisor = (reg.n_supervisor + 1) & 0xFFFFFFFF
+            if reg.sv_level == SV_HOLD:
+                reg.status |= STATUS_SV_HOLD
+            elif reg.sv_level == SV_ROLLBACK:
+                reg._theta_rollback()
+                reg.status |= STATUS_SV_ROLLBACK
+            else:
+                reg._theta_zero()
+                reg.status |= STATUS_SV_FALLBACK
+        return
+    if verdict == SV_NEUTRAL:
+        return
+    reg.sv_timer += 1
+    if reg.sv_level == SV_ARMED:
+        # a theta becomes the good one after a whole good window of its own: the candidate
+        # becomes the good one, this window's theta the candidate
+        reg.sv_slot = (reg.sv_slot + 1) % 3
+        if reg.sv_timer >= 4 * reg.sv_dwell:
+            reg.sv_dwell = reg.sv_dwell_base
+    elif reg.sv_timer >= reg.sv_dwell:
+        if reg.sv_level == SV_FALLBACK:
+            reg.reset_adaptation()
+            # each fallback in a row waits twice as long before the next try
+            reg.sv_dwell = min(2 * reg.sv_dwell, reg.sv_dwell_max)
+        reg.sv_level = SV_ARMED
+        reg.sv_timer = 0
+
+
 class LinearPart:
     """x(k+1) = A x(k) + sum_i b_i s_i, in the modal or dense realization."""
 
@@ -347,38 +384,13 @@ class Regulator:
 
     def _act(self):
         """The supervisor's step on the last window's verdict, at the next window's first sample."""
-        t = self.t
-        verdict, self.sv_pending = self.sv_pending, SV_NONE
-        if verdict == SV_BAD:
-            self.sv_timer = 0
-            if self.sv_level < SV_FALLBACK:
-                self.sv_level += 1
-                self.n_supervisor = (self.n_supervisor + 1) & 0xFFFFFFFF
-                if self.sv_level == SV_HOLD:
-                    self.status |= STATUS_SV_HOLD
-                elif self.sv_level == SV_ROLLBACK:
-                    self.theta = self.theta_snap[self.sv_slot].copy()
-                    self.status |= STATUS_SV_ROLLBACK
-                else:
-                    self.theta = np.zeros(self.n_q, t)
-                    self.status |= STATUS_SV_FALLBACK
-            return
-        if verdict == SV_NEUTRAL:
-            return
-        self.sv_timer += 1
-        if self.sv_level == SV_ARMED:
-            # a theta becomes the good one after a whole good window of its own: the candidate
-            # becomes the good one, this window's theta the candidate
-            self.sv_slot = (self.sv_slot + 1) % 3
-            if self.sv_timer >= 4 * self.sv_dwell:
-                self.sv_dwell = self.sv_dwell_base
-        elif self.sv_timer >= self.sv_dwell:
-            if self.sv_level == SV_FALLBACK:
-                self.reset_adaptation()
-                # each fallback in a row waits twice as long before the next try
-                self.sv_dwell = min(2 * self.sv_dwell, self.sv_dwell_max)
-            self.sv_level = SV_ARMED
-            self.sv_timer = 0
+        supervisor_step(self)
+
+    def _theta_rollback(self):
+        self.theta = self.theta_snap[self.sv_slot].copy()
+
+    def _theta_zero(self):
+        self.theta = np.zeros(self.n_q, self.t)
 
     def update(self, y):
         y = self.t(y)

@@ -18,7 +18,6 @@ served this way, and that order is reported as the error it is.
 The Python reference (``ykgen.codegen.reference.Regulator``) runs alongside; every DAC value is
 compared with its command as bits.
 """
-import copy
 import dataclasses
 import os
 import struct
@@ -720,20 +719,12 @@ def run_pil(design, target, scenario="case1", seconds=None, toolchain="zig", kee
     (by its Makefile or CMake, say)."""
     from ..codegen import emit
     from ..analysis import simulate as sim
-    from .profiles import profile
+    from .profiles import for_design, profile
     from ..codegen.verify import _dims
     b = board(target)
-    p = profile(target)
+    p, d = for_design(profile(target), design)
     sc = sim.shortened(sim.scenario(design, scenario), seconds)
     example_dir(b, examples)
-    d = design
-    if d.precision == "q31":
-        # the fixed-point regulator runs on every core (docs/fixed-point.md)
-        p = copy.copy(p)
-        p.precision = "q31"
-    if d.precision != p.precision:
-        d = copy.copy(design)
-        d.precision = p.precision
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="ykgen-pil-") as tmp:
         gen = Path(tmp) / "gen"

@@ -92,6 +92,21 @@ void ykh_update(void) {{ {name}_update(&ykh_state, ykh_in); }}
 """
 
 
+def for_design(p, design):
+    """(profile, design) as a target runs them: the profile's precision (what the core runs in
+    hardware or software), unless the design asks for q31, which runs on every core; the
+    design copied to that precision when it differs."""
+    import copy
+    if design.precision == "q31":
+        p = copy.copy(p)
+        p.precision = "q31"
+    d = design
+    if d.precision != p.precision:
+        d = copy.copy(design)
+        d.precision = p.precision
+    return p, d
+
+
 def profile(name):
     if name not in PROFILES:
         raise YkgenError(f"unknown target '{name}'{did_you_mean(name, PROFILES)}; known: {', '.join(PROFILES)}")

@@ -10,7 +10,7 @@ import numpy as np
 from ..codegen import emit, verify
 from ..design.assembly import coefficients
 from ..analysis import simulate as sim
-from .profiles import build_image, profile
+from .profiles import build_image, for_design, profile
 from ..codegen.verify import Lockstep, Report, _dims
 
 
@@ -152,17 +152,8 @@ def image_sizes(emu, prefixes):
 def size_target(design, target, clock_hz=None, scenario="case1", seconds=2.0, toolchain="zig",
                 fraction=0.5, fit_orders=False):
     """The sizing row of ``design`` on ``target`` at ``clock_hz`` (None: the target's own clock)."""
-    p = profile(target)
+    p, d = for_design(profile(target), design)
     clock_hz = clock_hz or p.clock_hz
-    d = design
-    # the profile's precision (what the core runs in hardware or software), unless the design
-    # asks for the fixed-point one, which runs on every core
-    if d.precision == "q31":
-        p = copy.copy(p)
-        p.precision = "q31"
-    if d.precision != p.precision:
-        d = copy.copy(design)
-        d.precision = p.precision
     with tempfile.TemporaryDirectory(prefix="ykgen-size-") as tmp:
         treg, emu, files, dm, elf = _emulated(d, p, toolchain, tmp)
         c = json.loads(files[f"{d.name}.json"])["coefficients"]
