@@ -26,7 +26,7 @@ import numpy as np
 from ..design.assembly import coefficients, linear_matrix
 from ..errors import YkgenError
 from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET, SV_ARMED, SV_BAD,
-                        SV_GOOD, SV_NEUTRAL, SV_NONE, supervisor_step)
+                        SV_NONE, supervisor_step, supervisor_window_end)
 
 #: a word beyond the signal's format was clipped (sticky, like the others)
 STATUS_Q_SATURATED = 0x40
@@ -803,6 +803,8 @@ class QRegulator:
         self.sv_dwell = P["sv_dwell_windows"] if self.sv else 0
         self.sv_dwell_base = P.get("sv_dwell_windows", 0)
         self.sv_dwell_max = P.get("sv_dwell_max_windows", 0)
+        self.sv_ratio_windows = P.get("sv_ratio_windows", 0)
+        self.sv_grow_windows = P.get("sv_growth_windows", 0)
         self.n_supervisor = 0
         self.eps = 0
         self._prepare()
@@ -853,24 +855,9 @@ class QRegulator:
 
     def _supervise(self):
         P = self.P
-        rhs = rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
-        self.sv_over = self.sv_over + 1 if self.sv_sy > rhs else 0
-        bad = self.sv_over >= P["sv_ratio_windows"]
-        grow = rnd(P["GROWTH"] * self.sv_prev, P["F_kappa"])
-        self.sv_grow = self.sv_grow + 1 if (self.sv_sy > grow and self.sv_sy > P["FLOOR"]) else 0
-        bad = bad or self.sv_grow >= P["sv_growth_windows"]
-        neutral = self.sv_skip > 0
-        if neutral:
-            self.sv_skip -= 1
-            self.sv_over = self.sv_grow = 0
-            bad = False
-        bad = bad or self.sv_flag != 0
-        self.sv_flag = 0
-        self.sv_rail = 0
-        self.sv_prev = self.sv_sy
-        self.sv_sy = self.sv_s0 = 0
-        self.sv_n = 0
-        self.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+        over = self.sv_sy > rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
+        grew = self.sv_sy > rnd(P["GROWTH"] * self.sv_prev, P["F_kappa"]) and self.sv_sy > P["FLOOR"]
+        supervisor_window_end(self, over, grew, 0)
 
     def _act(self):
         supervisor_step(self)

@@ -65,6 +65,34 @@ def _rows_dot(M, x):
     return acc
 
 
+def supervisor_window_end(reg, over, grew, zero):
+    """A window's verdict, once its two tests are known (``over``: the residual above the bound
+    over the central loop's; ``grew``: its power grew), for the float and the q31 references
+    alike; ``zero`` is 0 in the working type."""
+    reg.sv_over = reg.sv_over + 1 if over else 0
+    bad = reg.sv_over >= reg.sv_ratio_windows
+    reg.sv_grow = reg.sv_grow + 1 if grew else 0
+    bad = bad or reg.sv_grow >= reg.sv_grow_windows
+    neutral = reg.sv_skip > 0
+    if neutral:
+        # a window with a rejected measurement, or the one after it: the command was 0 and
+        # the observer coasted, so the residual says nothing about the loop; only theta's
+        # bound counts, and the window counts neither as bad nor as good
+        reg.sv_skip -= 1
+        reg.sv_over = reg.sv_grow = 0
+        bad = False
+    # theta far beyond any theta* of the design's tones (NaN too): the adaptation is running away
+    bad = bad or reg.sv_flag != 0
+    reg.sv_flag = 0
+    reg.sv_rail = 0
+    reg.sv_prev = reg.sv_sy
+    reg.sv_sy = reg.sv_s0 = zero
+    reg.sv_n = 0
+    # the verdict is acted on at the next window's first valid sample: the work of a window's
+    # end is split over two samples, which halves its worst sample's cost
+    reg.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+
+
 def supervisor_step(reg):
     """The supervisor's step on the last window's verdict (docs/robustness.md), for the float
     and the q31 references alike: the control flow is the same, and only theta's rollback and
@@ -341,38 +369,11 @@ class Regulator:
 
     def _supervise(self):
         """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
-        t = self.t
         # the residual above the central loop's, for ratio_windows windows in a row: one window
-        # is what an abrupt end of the disturbance costs while Q's output dies away
-        if self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor:
-            self.sv_over += 1
-        else:
-            self.sv_over = 0
-        bad = self.sv_over >= self.sv_ratio_windows
-        if self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor:
-            self.sv_grow += 1
-        else:
-            self.sv_grow = 0
-        bad = bad or self.sv_grow >= self.sv_grow_windows
-        neutral = self.sv_skip > 0
-        if neutral:
-            # a window with a rejected measurement, or the one after it: the command was 0 and
-            # the observer coasted, so the residual says nothing about the loop; only theta's
-            # bound counts, and the window counts neither as bad nor as good
-            self.sv_skip -= 1
-            self.sv_over = self.sv_grow = 0
-            bad = False
-        # theta far beyond any theta* of the design's tones (NaN too): the adaptation is
-        # running away
-        bad = bad or self.sv_flag != 0
-        self.sv_flag = 0
-        self.sv_rail = 0
-        self.sv_prev = self.sv_sy
-        self.sv_sy = self.sv_s0 = t(0.0)
-        self.sv_n = 0
-        # the verdict is acted on at the next window's first valid sample: the work of a
-        # window's end is split over two samples, which halves its worst sample's cost
-        self.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+        # is what an abrupt end of the disturbance costs while Q's output dies away; or grown
+        over = self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        grew = self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor
+        supervisor_window_end(self, over, grew, self.t(0.0))
 
     def _rail_window(self):
         t = self.t
