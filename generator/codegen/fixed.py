@@ -40,7 +40,6 @@ F_ONE = 30
 NEWTON_C1 = round(48 / 17 * 2 ** 29)
 NEWTON_C2 = round(32 / 17 * 2 ** 29)
 NEWTON_ITERATIONS = 3
-DIVISIONS = ("newton", "divide")
 
 
 def rnd(a, s):
@@ -139,11 +138,9 @@ def scaled(c):
 
 # --- the ranges ----------------------------------------------------------------------------
 
-#: the U-D update's intermediates, recorded by a wrapper of the float64 update
-_UD_SIGNALS = ("f", "g", "beta")
-
-
 def _ud_probe(store):
+    """A wrapper of the float64 U-D update that records the largest f, g (and k) and beta in
+    ``store`` ([f, g, beta]) before the update it calls."""
     from . import reference as ref
     real = ref.bierman_update
 
