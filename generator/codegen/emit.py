@@ -237,11 +237,10 @@ def render(design, precision=None):
                q31=False, q={})
     runtime = RUNTIME_FILES
     source = "source.c.j2"
-    mem = memory(ctx, arrays, consts)
     if q31:
         ctx.update(emit_q31.context(design, P, NAME, name), real="int32_t")
         runtime, source = ("ykrt_q31.h",), "source_q31.c.j2"
-        mem = emit_q31.memory(ctx, ctx["arrays"], ctx["consts"])
+    mem = memory(ctx, ctx["arrays"], ctx["consts"])
     env = jinja2.Environment(loader=jinja2.FunctionLoader(_template), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False, finalize=_inert)
     files = {
@@ -273,14 +272,17 @@ def _inert(value):
 
 def memory(ctx, arrays, consts):
     """Host-independent memory figures for the firmware README: the state struct (reals, then
-    nine 32-bit words) and the coefficient data."""
-    size = 4 if ctx["real"] == "float" else 8
+    its 32-bit integer fields) and the coefficient data."""
+    size = 8 if ctx["real"] == "double" else 4
     nq = ctx["nq"]
     reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
     # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's twelve
-    ints = 21 * 4
+    # (and q31's clip counter)
+    ints = (22 if ctx["q31"] else 21) * 4
     pad = (-ints) % size
-    n_real_consts = len([c for c in consts if c["name"] != "holdoff" and not c["name"].startswith("sv_")])
+    # q31's constants are macros, folded into the code
+    n_real_consts = 0 if ctx["q31"] else len([c for c in consts if c["name"] != "holdoff"
+                                              and not c["name"].startswith("sv_")])
     return {"state_bytes": reals * size + ints + pad, "coeff_bytes": (sum(a["size"] for a in arrays) + n_real_consts) * size}
 
 

@@ -98,11 +98,3 @@ def context(design, P, NAME, name):
                 tmp_size=max([1] + [part["tmp"] for part in linear]),
                 vf_s0=str(int(P["VF_S0"])) if P["vf"] else "0", division=P["division"],
                 newton_c1=fixed.NEWTON_C1, newton_c2=fixed.NEWTON_C2, version=__version__)
-
-
-def memory(ctx, arrays, consts):
-    """State and coefficient bytes on a 32-bit target (the float layout's, 4-byte words, plus
-    the saturation counter)."""
-    nq = ctx["nq"]
-    words = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
-    return {"state_bytes": words * 4 + 22 * 4, "coeff_bytes": sum(a["size"] for a in arrays) * 4}

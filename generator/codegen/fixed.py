@@ -25,8 +25,8 @@ import numpy as np
 
 from ..design.assembly import coefficients, linear_matrix
 from ..errors import YkgenError
-from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET, SV_ARMED, SV_BAD,
-                        SV_NONE, supervisor_step, supervisor_window_end)
+from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET, SV_ARMED, SV_NONE,
+                        supervisor_rail_window, supervisor_step, supervisor_window_end)
 
 #: a word beyond the signal's format was clipped (sticky, like the others)
 STATUS_Q_SATURATED = 0x40
@@ -911,9 +911,7 @@ class QRegulator:
                 # at the rail, as in float
                 self.sv_rail += y != Y_NONE
                 if self.sv_rail >= P["sv_window"]:
-                    self.sv_rail = self.sv_n = self.sv_flag = self.sv_over = self.sv_grow = 0
-                    self.sv_sy = self.sv_s0 = 0
-                    self.sv_pending = SV_BAD
+                    supervisor_rail_window(self, 0)
             self.n_invalid = (self.n_invalid + 1) & 0xFFFFFFFF
             self.hold = P["holdoff"]
             self.xh = self.advance(P["obs"], self.xh, [self.u, 0])

@@ -93,6 +93,16 @@ def supervisor_window_end(reg, over, grew, zero):
     reg.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
 
 
+def supervisor_rail_window(reg, zero):
+    """A window's worth of measurements beyond the limit: a bad window, and the next starts
+    (float and q31 alike; ``zero`` is 0 in the working type). sv_skip, set by the caller,
+    makes the next window neutral, as after any rejected measurement; a verdict not yet acted
+    on is overridden: bad wins."""
+    reg.sv_rail = reg.sv_n = reg.sv_flag = reg.sv_over = reg.sv_grow = 0
+    reg.sv_sy = reg.sv_s0 = zero
+    reg.sv_pending = SV_BAD
+
+
 def supervisor_step(reg):
     """The supervisor's step on the last window's verdict (docs/robustness.md), for the float
     and the q31 references alike: the control flow is the same, and only theta's rollback and
@@ -376,12 +386,7 @@ class Regulator:
         supervisor_window_end(self, over, grew, self.t(0.0))
 
     def _rail_window(self):
-        t = self.t
-        # sv_skip, set by the caller, makes the next window neutral, as after any rejected
-        # measurement; a verdict not yet acted on is overridden: bad wins
-        self.sv_rail = self.sv_n = self.sv_flag = self.sv_over = self.sv_grow = 0
-        self.sv_sy = self.sv_s0 = t(0.0)
-        self.sv_pending = SV_BAD
+        supervisor_rail_window(self, self.t(0.0))
 
     def _act(self):
         """The supervisor's step on the last window's verdict, at the next window's first sample."""
