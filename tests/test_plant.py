@@ -183,3 +183,23 @@ def test_a_really_unstable_low_order_transfer_function_is_not_blamed_on_its_poly
     with pytest.raises(YkgenError) as e:
         plant.from_tf([0.0, 1.0], den, 1e-3)
     assert "outside the unit circle" in str(e.value) and "rounding" not in str(e.value)
+
+
+def test_a_modal_part_is_judged_by_its_response_not_by_its_coordinates():
+    """GIPSA with a weak central loop: its T12 filter's modal form, mapped back, is 1.3e-7
+    (relative) off the filter's state matrix, past modal_form's 1e-7, which used to refuse it;
+    its response from the plant input to the output is what the regulator computes, and that
+    agrees with the dense filter's to 1e-6 of its peak."""
+    from ykgen.design import assembly as D
+    from ykgen.design.plant import dense_response
+    d = D.load_design("gipsa", overrides={"central.control_weight": 0.3})
+    A = d.A_cl
+    Am = D.linear_matrix(D.coefficients(d)["t12"])
+    with pytest.raises(YkgenError, match="reconstruction error"):
+        realization.modal_form(A, [d.G.B])          # the coordinates alone: refused
+    c = D.coefficients(d)
+    z = np.exp(1j * np.linspace(0.0, np.pi, 2000))
+    h = dense_response(A, d.G.B.reshape(-1, 1), d.G.C.reshape(1, -1), z)[:, 0, 0]
+    hm = dense_response(Am, np.asarray(c["t12_B"]).reshape(-1, 1), np.asarray(c["t12_C"]).reshape(1, -1), z)[:, 0, 0]
+    assert c["t12"]["kind"] == "modal"
+    assert np.max(np.abs(hm - h)) < 1e-6 * np.max(np.abs(h))

@@ -123,7 +123,8 @@ def test_d2c_tustin_keeps_the_frequency_response():
 
 def test_gipsa_report(tmp_path):
     d = D.load_design("gipsa")
-    doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("kautz",))
+    doc = R.build(d, tmp_path / "gipsa", segment_s=SEG, progress=False, bases=("kautz",), fixed_point=False)
+    assert set(doc["precisions"]["case1"]) == {"float32", "float64"}     # the q31 column left out
     _check_report(tmp_path / "gipsa", doc)
 
 
@@ -138,7 +139,7 @@ def test_mat_plant_report_without_slycot(tmp_path, monkeypatch):
                                           "Ts": G.dt})
     (tmp_path / "u.toml").write_text('name = "matplant"\n[plant.secondary]\nfile = "p.mat"\n')
     du = D.load_design(str(tmp_path / "u.toml"))
-    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("kautz",))
+    doc = R.build(du, tmp_path / "user", segment_s=SEG, progress=False, bases=("kautz",), fixed_point=False)
     html = _check_report(tmp_path / "user", doc)
     assert doc["plant_info"]["order"] == G.n
     assert doc["hinf"] is None and "slycot is not installed" in html and "hinf_psd.png" not in html
@@ -175,7 +176,7 @@ def test_an_earlier_report_is_replaced_whole(tmp_path, strut_report):
     first = (out / "report.json").read_text()
     assert (out / "hinf_psd.png").exists()
     d = D.load_design("strut", {"adaptation.forgetting": 0.98})
-    doc = R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False)
+    doc = R.build(d, out, segment_s=0.5, progress=False, bases=("kautz",), hinf=False, fixed_point=False)
     assert (out / "report.json").read_text() != first
     assert not (out / "hinf_psd.png").exists()     # nothing of the earlier report lingers
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]

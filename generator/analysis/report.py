@@ -504,15 +504,17 @@ def _table1(name, metrics):
                    "max amplification (dB)", "response (s)", "the paper: on / off / dB"], rows)
 
 
-def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre", "kautz"), hinf=True):
+def build(design, outdir, segment_s=None, progress=True, bases=("delay", "spaced_delay", "laguerre", "kautz"), hinf=True,
+          fixed_point=True):
     """Write report.html, report.md, report.json and the PNG figures into ``outdir``
     (written beside it and swapped in whole, ykgen.outputs; ``outdir`` must be new, empty or
     an unchanged earlier report). ``segment_s`` shortens every
-    scenario segment (quick reports and tests)."""
+    scenario segment (quick reports and tests); ``fixed_point=False`` leaves the q31 column
+    out (its range analysis takes about 13 s for a design it has not seen)."""
     from ..outputs import staged_dir
     prog = Progress(progress)
     with staged_dir(outdir, "report", "the report", {"design": design.name}) as tmp:
-        doc = _build(design, tmp, segment_s, prog, bases, hinf)
+        doc = _build(design, tmp, segment_s, prog, bases, hinf, fixed_point)
     return doc
 
 
@@ -538,7 +540,7 @@ def _tolerance_table(d, theta, doc):
     return _table(["true plant", "central loop (theta = 0)", "theta frozen, converged"], rows)
 
 
-def _build(d, out, segment_s, prog, bases, hinf):
+def _build(d, out, segment_s, prog, bases, hinf, fixed_point=True):
     sections = []   # (title, [items]); an item is ("p", text) | ("img", file, caption) | ("table", t)
     doc = {"design": d.name, "plant": d.plant.name, "sample_rate_hz": d.plant.fs, "precision": d.precision,
            "scenarios": {}, "bases": {}, "precisions": {}, "hinf": None, "figures": []}
@@ -645,22 +647,24 @@ def _build(d, out, segment_s, prog, bases, hinf):
     # float32 against float64, and the fixed-point regulator (docs/fixed-point.md) beside them
     other = "float64" if d.precision == "float32" else "float32"
     from ..codegen.verify import compiled
-    q31 = compiled(d, "q31")    # the q31 C, bit-exact with its integer reference, and fast
+    q31 = compiled(d, "q31") if fixed_point else None   # the q31 C, bit-exact with its reference, and fast
     rows = []
     for name, r in runs.items():
         sc = _shorten(sim.scenario(d, name), segment_s)
         r2 = _run(d, sc, other, prog, f"{name} ({other})")
-        r3 = _run(d, sc, "q31", prog, f"{name} (q31)", regulator=q31())
-        doc["precisions"][name] = {d.precision: r.metrics, other: r2.metrics, "q31": r3.metrics}
-        for i, (a, b, c) in enumerate(zip(r.metrics["segments"], r2.metrics["segments"], r3.metrics["segments"])):
-            rows.append([f"{name} [{i}]",
-                         f"{a['attenuation_db']:.2f} / {b['attenuation_db']:.2f} / {c['attenuation_db']:.2f}",
-                         f"{a['min_tone_suppression_db']:.1f} / {b['min_tone_suppression_db']:.1f} / "
-                         f"{c['min_tone_suppression_db']:.1f}",
-                         f"{a['max_amplification_db']:.1f} / {b['max_amplification_db']:.1f} / "
-                         f"{c['max_amplification_db']:.1f}"])
-    sections.append((f"{d.precision} against {other} and q31", [
-        ("table", _table(["segment", f"20 lg(On/Off) {d.precision} / {other} / q31", "min tone suppression",
+        runs_p = [r.metrics, r2.metrics]
+        doc["precisions"][name] = {d.precision: r.metrics, other: r2.metrics}
+        if q31 is not None:
+            r3 = _run(d, sc, "q31", prog, f"{name} (q31)", regulator=q31())
+            doc["precisions"][name]["q31"] = r3.metrics
+            runs_p.append(r3.metrics)
+        for i, segs in enumerate(zip(*(m["segments"] for m in runs_p))):
+            rows.append([f"{name} [{i}]", " / ".join(f"{x['attenuation_db']:.2f}" for x in segs),
+                         " / ".join(f"{x['min_tone_suppression_db']:.1f}" for x in segs),
+                         " / ".join(f"{x['max_amplification_db']:.1f}" for x in segs)])
+    cols = f"{d.precision} / {other}" + (" / q31" if q31 is not None else "")
+    sections.append((f"{d.precision} against {other}" + (" and q31" if q31 is not None else ""), [
+        ("table", _table(["segment", f"20 lg(On/Off) {cols}", "min tone suppression",
                           "max amplification"], rows))]))
 
     # the H-infinity baseline

@@ -140,22 +140,12 @@ def scaled(c):
 
 def _ud_probe(store):
     """A wrapper of the float64 U-D update that records the largest f, g (and k) and beta in
-    ``store`` ([f, g, beta]) before the update it calls."""
+    ``store`` ([f, g, beta])."""
     from . import reference as ref
     real = ref.bierman_update
 
     def probe(U, D, phi, inv_lambda, d_max):
-        Ua = np.array(U, float)
-        ph = np.asarray(phi, float)
-        f = ph + np.triu(Ua, 1).T @ ph
-        g = np.asarray(D, float) * f
-        beta = 1.0 + np.cumsum(f * g)
-        K = real(U, D, phi, inv_lambda, d_max)
-        k = np.abs(np.asarray(K, float)) * float(beta[-1])
-        store[0] = max(store[0], float(np.max(np.abs(f))))
-        store[1] = max(store[1], float(np.max(np.abs(g))), float(np.max(k)))
-        store[2] = max(store[2], float(beta[-1]))
-        return K
+        return real(U, D, phi, inv_lambda, d_max, trace=store)
     return ref, real, probe
 
 

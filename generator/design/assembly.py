@@ -339,7 +339,7 @@ def _linear(A, inputs, outputs, kind, what, remedy=DENSE_REMEDY):
         return {"kind": "dense", "A": A}, list(inputs), list(outputs)
     # a block-diagonal A (the observer: the plant and the reference model) is realized block
     # by block: modal_form finds the blocks itself
-    m = modal_form(A, inputs, what=what, remedy=remedy)
+    m = modal_form(A, inputs, what=what, remedy=remedy, outputs=outputs)
     c = {"kind": "modal", "pair_re": m.pair_re, "pair_im": m.pair_im, "real": m.real_diag,
          "dense": m.dense_block, "n_pairs": m.n_pairs, "n_real": m.n_real, "n_dense": m.n_dense}
     return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]

@@ -105,7 +105,7 @@ def _diagonal_blocks(A):
     return sizes
 
 
-def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY, limits=None):
+def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY, limits=None, outputs=None):
     """The modal form of a block-diagonal A (blocks of ``sizes``), one block at a time and then
     put in modal_form's order (pairs, reals, the dense block). Poles shared between blocks
     (the observer's plant modes and its reference model, both at the structure's resonance)
@@ -117,11 +117,12 @@ def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY, l
     for a, b in zip(edges[:-1], edges[1:]):
         off[a:b, a:b] = 0.0
     if edges[-1] != n or np.any(off):
-        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits)
+        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits, outputs=outputs)
     parts = [modal_form(A[a:b, a:b], [np.asarray(v, float)[a:b] for v in inputs], what=what, remedy=remedy,
-                        limits=limits) for a, b in zip(edges[:-1], edges[1:])]
+                        limits=limits, outputs=None if outputs is None else [np.asarray(o, float)[a:b] for o in outputs])
+             for a, b in zip(edges[:-1], edges[1:])]
     if sum(p.n_dense > 0 for p in parts) > 1:
-        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits)
+        return modal_form(A, inputs, what=what, remedy=remedy, limits=limits, outputs=outputs)
     # the order: every part's pairs, then every part's reals, then the dense block
     order = []
     for kind in ("pairs", "reals", "dense"):
@@ -136,12 +137,27 @@ def modal_form_blocks(A, inputs, sizes, what="the model", remedy=DENSE_REMEDY, l
                  sum(p.n_dense for p in parts))
 
 
+def _response_error(A, Am, T, Tinv, inputs, outputs, n_grid=256):
+    """The largest error of the modal form's responses from ``inputs`` to ``outputs``,
+    relative to each response's peak, on the unit circle and at every pole's angle."""
+    from .plant import dense_response
+    B = np.column_stack([np.asarray(b, float) for b in inputs])
+    C = np.vstack([np.asarray(c, float) for c in outputs])
+    ang = np.concatenate([np.linspace(0.0, np.pi, n_grid), np.abs(np.angle(np.linalg.eigvals(A)))])
+    z = np.exp(1j * ang)
+    h = dense_response(A, B, C, z)
+    hm = dense_response(Am, Tinv @ B, C @ T, z)
+    peak = np.max(np.abs(h), axis=0)
+    peak[peak == 0] = 1.0
+    return float(np.max(np.abs(hm - h) / peak))
+
+
 #: modal_form's refusals: the eigenvector basis's condition number after equilibration, and
 #: the reconstruction error of A, relative
 MODAL_LIMITS = (1e10, 1e-7)
 
 
-def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY, limits=None):
+def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY, limits=None, outputs=None):
     """Real modal form of A. ``inputs`` are the vectors entering the state (B, L, ...): each
     mode's coordinates are scaled so that the largest of its input entries is 1, which keeps
     float32 rounding even across modes of very different gains. ``what`` and ``remedy`` name
@@ -152,7 +168,7 @@ def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY, 
     n = A.shape[0]
     sizes = _diagonal_blocks(A)
     if len(sizes) > 1:
-        return modal_form_blocks(A, inputs, sizes, what=what, remedy=remedy, limits=limits)
+        return modal_form_blocks(A, inputs, sizes, what=what, remedy=remedy, limits=limits, outputs=outputs)
     # 1. Split off the cluster of eigenvalues at the origin with an ordered real Schur form and
     #    a Sylvester equation (block diagonalization).
     scale_a = max(1.0, np.max(np.abs(np.linalg.eigvals(A))))
@@ -232,6 +248,13 @@ def modal_form(A, inputs, zero_tol=1e-3, what="the model", remedy=DENSE_REMEDY, 
     if n_dense:
         Am[k:, k:] = (Tinv @ A @ T)[k:, k:]
     err = np.max(np.abs(T @ Am @ Tinv - A)) / max(1.0, np.max(np.abs(A)))
+    if not err <= max_err and outputs is not None and inputs:
+        # A rebuilt in the user's coordinates carries the conditioning of those coordinates;
+        # what the regulator computes is the part's response from its inputs to its outputs,
+        # and that must agree as closely as two realizations of one model do (plant.conditioned)
+        from .plant import CONDITIONED_RTOL
+        if _response_error(A, Am, T, Tinv, inputs, outputs) <= CONDITIONED_RTOL:
+            err = 0.0
     if not err <= max_err:
         raise YkgenError(f"modal realization of {what}: its reconstruction error {err:.3g} is too large; "
                          f"{remedy}")

@@ -16,11 +16,13 @@ performs it. ``rls_textbook`` is the plain covariance form, for tests.
 import numpy as np
 
 
-def bierman_update(U, D, phi, inv_lambda, d_max):
+def bierman_update(U, D, phi, inv_lambda, d_max, trace=None):
     """In-place U-D update. ``U`` (list of n lists, unit upper triangular), ``D`` (list of n)
     and ``phi`` (sequence of n) hold numpy scalars of one type t (float32 or float64); every
     + - * / below is one IEEE operation in t, in the order of the docstring above, as the C
-    loops run. Returns the gain K as a list."""
+    loops run. Returns the gain K as a list. ``trace`` ([f, g, beta], floats) keeps the
+    largest |f_j|, the largest |g_j| and |k_i| and the largest final beta seen (the
+    fixed-point plan's ranges); it changes nothing of the update."""
     n = len(D)
     t = type(D[0])
     one = t(1.0)
@@ -47,6 +49,10 @@ def bierman_update(U, D, phi, inv_lambda, d_max):
             k[i] = k[i] + uij * gj
         k[j] = gj
         beta, inv = beta_new, inv_new
+    if trace is not None:
+        trace[0] = max(trace[0], float(max(abs(x) for x in f)))
+        trace[1] = max(trace[1], float(max(abs(x) for x in g)), float(max(abs(x) for x in k)))
+        trace[2] = max(trace[2], float(beta))
     return [ki * inv for ki in k]
 
 
