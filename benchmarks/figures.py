@@ -168,6 +168,7 @@ SOURCES = {
                              + [a for t in ("cortex-m0plus", "rv32imac", "rv32imf", "cortex-m4f", "cortex-m7d")
                                 for a in ("--target", t)]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
+    "central-weight-gipsa": lambda: _bench("bench_central_weight", []),
 }
 
 
