@@ -325,3 +325,24 @@ def test_gipsa_on_a_core_without_fpu(qdesign):
     row = sizing.size_target(d, "cortex-m0plus", seconds=0.02)
     assert row["precision"] == "q31" and row["bit_exact"], row["mismatch"]
     assert row["library_bytes"] < 1024      # no soft float: the compiler's 64-bit shifts at most
+
+
+def test_one_plan_is_computed_once_by_processes_that_need_it_together(tmp_path):
+    """The plan's lock: a second holder waits for the first (then loads what it stored)
+    instead of running the same range runs beside it."""
+    import threading
+    import time
+    path = tmp_path / "cache" / "plan.json"
+    order = []
+
+    def other():
+        with fixed._locked(path):
+            order.append("second")
+
+    t = threading.Thread(target=other)
+    with fixed._locked(path):
+        t.start()
+        time.sleep(0.3)
+        order.append("first")
+    t.join()
+    assert order == ["first", "second"]

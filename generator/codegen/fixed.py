@@ -19,6 +19,7 @@ Before the formats are chosen, each linear part's states are scaled (a diagonal 
 one factor per mode, so the modal pairs keep their form) so that every state has the same
 analytic bound: one format per state array then loses no resolution on a small mode.
 """
+import contextlib
 import math
 
 import numpy as np
@@ -308,8 +309,11 @@ def plan(design, division=None, seconds=2.0, scenarios=None):
         path = _cache_path(key)
         P = _load(path)
         if P is None:
-            P = _build_plan(design, division, seconds, scenarios)
-            _store(path, P)
+            with _locked(path):
+                P = _load(path)     # another process may have written it while this one waited
+                if P is None:
+                    P = _build_plan(design, division, seconds, scenarios)
+                    _store(path, P)
         _PLANS[key] = P
     return _PLANS[key]
 
@@ -333,6 +337,26 @@ def _cache_path(key):
     text = repr(key).encode() + __version__.encode() + src
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "ykgen-q31" / (hashlib.sha256(text).hexdigest()[:32] + ".json")
+
+
+@contextlib.contextmanager
+def _locked(path):
+    """Hold an exclusive lock on the plan's lock file: processes that need one plan at the same
+    time (parallel builds, a test run's workers) compute it once. Where the platform or the
+    folder has no locks, nothing is held."""
+    try:
+        import fcntl
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(path.with_suffix(".lock"), "a")
+    except (ImportError, OSError):
+        yield
+        return
+    with fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
 
 
 def _store(path, P):
