@@ -5,7 +5,10 @@ sensor noise in closed loop. Prints one line a plant and form, then the totals; 
 nothing (tests/test_random_plants.py asserts on a subset).
 
     python benchmarks/bench_random_plants.py [N] [--first SEED] [--processes P]
-        [--precision float32|float64|q31]
+        [--precision float32|float64|q31] [--set KEY=VALUE ...]
+
+``--set`` gives every design a design-file key (a TOML value): for example
+``--set youla.kautz_frequency_hz='"tones"'``, the Kautz basis with a pole pair at each tone.
 """
 import argparse
 import sys
@@ -26,7 +29,7 @@ SECONDS = 4.0
 ATTENUATION_DB = 20.0
 
 
-def trial(seed, form, precision="float32"):
+def trial(seed, form, precision="float32", extra=None):
     """One plant in one form: a dict with the stage reached ('design', 'generate', 'verify',
     'simulate' or 'ok'), the refusal's message if any, and the figures. q31 runs the compiled
     C (bit-exact with its integer reference, which verify checks) and counts its clips."""
@@ -46,6 +49,7 @@ def trial(seed, form, precision="float32"):
     amp = float(min(TONE_AMPLITUDE, MAX_COMMAND_PER_TONE * np.min(g)))
     ov = {"youla.tones_hz": tones, "simulation.noise_std": NOISE_FRACTION * amp,
           "simulation.tone_amplitude": amp, "name": f"rp{seed}", "precision": precision}
+    ov.update(extra or {})
     t0 = time.perf_counter()
     try:
         d = D.from_model(model, overrides=ov, name=f"random {seed}")
@@ -86,8 +90,14 @@ def main(argv=None):
     ap.add_argument("--first", type=int, default=0, help="first seed (default: 0)")
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--precision", choices=("float32", "float64", "q31"), default="float32")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args(argv)
-    jobs = [(s, f, a.precision) for s in range(a.first, a.first + a.n) for f in ("tf", "ss")]
+    import tomllib
+    extra = {}
+    for kv in a.set:
+        key, _, value = kv.partition("=")
+        extra[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+    jobs = [(s, f, a.precision, extra) for s in range(a.first, a.first + a.n) for f in ("tf", "ss")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.processes) as pool:
         res = list(pool.map(_job, jobs))

@@ -169,6 +169,22 @@ static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
  * state = [w1_0, w2_0, .., w1_K-1, w2_K-1, w_0 .. w_K-1]: the newest w of each section is kept
  * there until the advance.
  */
+/* Section k of the bank, for both kernels below: B .. G1 are the section's constants. */
+#define YKRT_KAUTZ_SECTION(B, C, A1, MC, G0, G1)                  \
+    do {                                                          \
+        const ykrt_real w1 = state[2 * k];                        \
+        const ykrt_real w2 = state[2 * k + 1];                    \
+        const ykrt_real aw = (A1) * w1;                           \
+        ykrt_real w = s - aw;                                     \
+        w = w + (C) * w2;                                         \
+        state[2 * nk + k] = w;                                    \
+        psi[2 * k] = (G0) * (w - (B) * w1);                       \
+        psi[2 * k + 1] = (G1) * w1;                               \
+        s = (MC) * w + aw;                                        \
+        s = s + w2;                                               \
+    } while (0)
+
+#ifndef YKRT_KAUTZ_SECTIONS
 static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_real mc,
                            ykrt_real g0, ykrt_real g1, ykrt_real *state, ykrt_real r, ykrt_real *psi)
 {
@@ -176,18 +192,24 @@ static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_
     ykrt_real s = r;
     int k;
     for (k = 0; k < nk; ++k) {
-        const ykrt_real w1 = state[2 * k];
-        const ykrt_real w2 = state[2 * k + 1];
-        const ykrt_real aw = a1 * w1;
-        ykrt_real w = s - aw;
-        w = w + c * w2;
-        state[2 * nk + k] = w;
-        psi[2 * k] = g0 * (w - b * w1);
-        psi[2 * k + 1] = g1 * w1;
-        s = mc * w + aw;
-        s = s + w2;
+        YKRT_KAUTZ_SECTION(b, c, a1, mc, g0, g1);
     }
 }
+#else
+/* The same bank with a pole pair of its own in each section (youla.kautz_frequency_hz =
+   "tones"): section k's constants are b[k], c[k], a1[k], mc[k], g0[k] and g1[k]. */
+static void ykrt_kautz_out_k(int nq, const ykrt_real *b, const ykrt_real *c, const ykrt_real *a1,
+                             const ykrt_real *mc, const ykrt_real *g0, const ykrt_real *g1,
+                             ykrt_real *state, ykrt_real r, ykrt_real *psi)
+{
+    const int nk = nq / 2;
+    ykrt_real s = r;
+    int k;
+    for (k = 0; k < nk; ++k) {
+        YKRT_KAUTZ_SECTION(b[k], c[k], a1[k], mc[k], g0[k], g1[k]);
+    }
+}
+#endif /* YKRT_KAUTZ_SECTIONS */
 
 /* Kautz bank, advance: w2 = w1, w1 = w in every section. */
 static void ykrt_kautz_adv(int nq, ykrt_real *state)

@@ -214,6 +214,21 @@ static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int32_t p, const int3
  *   s = mc w + aw + w2.
  * r comes in with `in_shift` more fraction bits than the bank's format.
  */
+/* Section k of the bank, for both kernels below: B .. G1 are the section's constants. */
+#define YKQ_KAUTZ_SECTION(B, C, A1, MC, G0, G1)                                                        \
+    do {                                                                                               \
+        const int32_t w1 = state[2 * k];                                                               \
+        const int32_t w2 = state[2 * k + 1];                                                           \
+        const int64_t aw = YKQ_MUL(A1, w1);                                                            \
+        const int32_t w = ykq_sat(ykq_rnd(YKQ_SHL(s, YKQ_FK) - aw + YKQ_MUL(C, w2), YKQ_FK), nsat);    \
+        const int32_t t = ykq_sat(ykq_rnd(YKQ_SHL(w, YKQ_FK) - YKQ_MUL(B, w1), YKQ_FK), nsat);         \
+        state[2 * nk + k] = w;                                                                         \
+        psi[2 * k] = ykq_sat(ykq_rnd(YKQ_MUL(G0, t), YKQ_FK), nsat);                                   \
+        psi[2 * k + 1] = ykq_sat(ykq_rnd(YKQ_MUL(G1, w1), YKQ_FK), nsat);                              \
+        s = ykq_sat(ykq_rnd(YKQ_MUL(MC, w) + aw + YKQ_SHL(w2, YKQ_FK), YKQ_FK), nsat);                 \
+    } while (0)
+
+#ifndef YKRT_KAUTZ_SECTIONS
 static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, int32_t g0,
                           int32_t g1, int32_t *state, int32_t r, int in_shift,
                           int32_t *psi, uint32_t *nsat)
@@ -222,17 +237,24 @@ static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, 
     int32_t s = ykq_sat(ykq_rnd(r, in_shift), nsat);
     int k;
     for (k = 0; k < nk; ++k) {
-        const int32_t w1 = state[2 * k];
-        const int32_t w2 = state[2 * k + 1];
-        const int64_t aw = YKQ_MUL(a1, w1);
-        const int32_t w = ykq_sat(ykq_rnd(YKQ_SHL(s, YKQ_FK) - aw + YKQ_MUL(c, w2), YKQ_FK), nsat);
-        const int32_t t = ykq_sat(ykq_rnd(YKQ_SHL(w, YKQ_FK) - YKQ_MUL(b, w1), YKQ_FK), nsat);
-        state[2 * nk + k] = w;
-        psi[2 * k] = ykq_sat(ykq_rnd(YKQ_MUL(g0, t), YKQ_FK), nsat);
-        psi[2 * k + 1] = ykq_sat(ykq_rnd(YKQ_MUL(g1, w1), YKQ_FK), nsat);
-        s = ykq_sat(ykq_rnd(YKQ_MUL(mc, w) + aw + YKQ_SHL(w2, YKQ_FK), YKQ_FK), nsat);
+        YKQ_KAUTZ_SECTION(b, c, a1, mc, g0, g1);
     }
 }
+#else
+/* The same bank with a pole pair of its own in each section: section k's constants are b[k],
+   c[k], a1[k], mc[k], g0[k] and g1[k]. */
+static void ykq_kautz_out_k(int nq, const int32_t *b, const int32_t *c, const int32_t *a1,
+                            const int32_t *mc, const int32_t *g0, const int32_t *g1, int32_t *state,
+                            int32_t r, int in_shift, int32_t *psi, uint32_t *nsat)
+{
+    const int nk = nq / 2;
+    int32_t s = ykq_sat(ykq_rnd(r, in_shift), nsat);
+    int k;
+    for (k = 0; k < nk; ++k) {
+        YKQ_KAUTZ_SECTION(b[k], c[k], a1[k], mc[k], g0[k], g1[k]);
+    }
+}
+#endif /* YKRT_KAUTZ_SECTIONS */
 
 /* Kautz bank, advance: w2 = w1, w1 = w in every section. */
 static void ykq_kautz_adv(int nq, int32_t *state)

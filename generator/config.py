@@ -47,6 +47,18 @@ def _num(lo=None, hi=None, lo_open=False, hi_open=False, integer=False, auto=Fal
     return check
 
 
+def _num_or_tones(inner):
+    """A number, "auto", or "tones" (youla.kautz_frequency_hz: a pole pair at each design tone)."""
+    def check(v, key):
+        if v == "tones":
+            return v
+        if isinstance(v, str) and v != AUTO:
+            raise YkgenError(f'must be a number, "auto" or "tones", got {_short(v)}', key=key)
+        return inner(v, key)
+    check.range = inner.range
+    return check
+
+
 def range_text(check):
     """The accepted range of a numeric key, as docs/design-file.md states it."""
     lo, hi, lo_open, hi_open, integer = check.range
@@ -267,7 +279,7 @@ SCHEMA = {
         "n_q": (_num(1, 64, integer=True), 10),
         "spacing": (_num(1, 1000, integer=True), 6),
         "laguerre_pole": (_num(0, 1, hi_open=True, auto=True), AUTO),
-        "kautz_frequency_hz": (_num(0, lo_open=True, auto=True), AUTO),
+        "kautz_frequency_hz": (_num_or_tones(_num(0, lo_open=True, auto=True)), AUTO),
         "kautz_damping": (_num(1e-4, 1, hi_open=True), 0.3),
         "filter_corner_hz": (_num(0, lo_open=True, auto=True), AUTO),
         "filter_order": (_num(1, 4, integer=True), 4),

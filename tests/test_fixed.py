@@ -124,6 +124,7 @@ def test_bit_exact_host_strut(strut_q31):
     ("strut", {"youla.basis": "delay"}),
     ("strut", {"realization.kind": "dense"}),
     ("strut", {"fixed_point.division": "divide"}),
+    ("strut", {"youla.kautz_frequency_hz": "tones"}),
 ])
 def test_bit_exact_every_basis_and_form(qdesign, tmp_path, example, ov):
     d, _ = qdesign(example, quick=True, **ov)

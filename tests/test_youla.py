@@ -112,6 +112,36 @@ def test_kautz_bank_is_the_kautz_basis_and_orthonormal():
     assert np.allclose(np.fft.rfft(H, axis=0), d.basis.freqresp(np.exp(2j * np.pi * f * d.G.dt)), atol=1e-9)
 
 
+def test_a_kautz_basis_with_a_pole_pair_at_each_tone_is_orthonormal_and_is_what_the_bank_runs():
+    """youla.kautz_frequency_hz = "tones": section k's pair at the k-th design tone (cycled),
+    the Takenaka-Malmquist construction, still orthonormal; the reference bank's impulse
+    response is the basis's frequency response, and Q's block-built state space agrees."""
+    from ykgen.design import assembly as D
+    from ykgen.codegen import reference
+    d = D.load_design("strut", {"youla.kautz_frequency_hz": "tones", "youla.tones_hz": [30.0, 90.0, 300.0]})
+    assert list(d.basis.kautz_hz) == [30.0, 90.0, 300.0, 30.0, 90.0]
+    for k, f in enumerate(d.basis.kautz_hz):
+        b, c = d.basis.section(k)
+        s = np.log(np.roots([1.0, b * (c - 1.0), -c]).astype(complex)) * d.plant.fs
+        assert np.allclose(abs(s) / (2 * np.pi), f) and np.allclose(-s.real / abs(s), 0.3)
+    bank = reference.Bank(D.coefficients(d)["basis"], np.float64)
+    n, nq = 8000, d.basis.n_q
+    H = np.zeros((n, nq))
+    for k in range(n):
+        H[k] = bank.output(1.0 if k == 0 else 0.0)
+        bank.advance()
+    assert np.allclose(H.T @ H, np.eye(nq), atol=1e-9)
+    f = np.fft.rfftfreq(n, d.G.dt)
+    assert np.allclose(np.fft.rfft(H, axis=0), d.basis.freqresp(np.exp(2j * np.pi * f * d.G.dt)), atol=1e-9)
+    th = np.random.default_rng(4).standard_normal(nq)
+    fr = np.array([3.0, 30.0, 91.0, 310.0, 700.0])
+    z = np.exp(2j * np.pi * fr * d.plant.dt)
+    A, B, C, Dq = youla.q_state_space(d.basis, d.Fz, th)
+    got = np.array([C @ np.linalg.solve(zi * np.eye(len(A)) - A, B) + Dq for zi in z])
+    ref = (d.basis.freqresp(z) @ th) * d.Fz.freqresp(fr)
+    assert np.max(np.abs(got - ref)) < 1e-9 * np.max(np.abs(ref))
+
+
 def test_noise_prior_is_the_least_noise_amplifying_theta(strut):
     """theta_R minimizes the white-noise power of the residual, mean |S(theta)|^2 over
     frequency, computed here from the sensitivity itself on a finer grid."""

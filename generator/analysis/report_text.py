@@ -21,7 +21,9 @@ def design_summary(d):
     lines.append("T12 poles (Hz, damping): " + ", ".join(f"{f:.1f}/{z:.3f}" for f, z in sorted(_fz(np.linalg.eigvals(d.A_cl), d.G.dt))))
     b = d.basis
     extra = {"spaced_delay": f", spacing {b.spacing}", "laguerre": f", pole {b.pole:.4f}",
-             "kautz": f", pole pair at {b.kautz_hz:.1f} Hz, damping {d.config['youla']['kautz_damping']:g}"}.get(b.kind, "")
+             "kautz": (f", pole pair at {b.kautz_hz:.1f} Hz" if np.ndim(b.kautz_hz) == 0 else
+                       ", pole pairs at " + ", ".join(f"{f:g}" for f in b.kautz_hz) + " Hz")
+             + f", damping {d.config['youla']['kautz_damping']:g}"}.get(b.kind, "")
     lines.append(f"Q basis {b.kind}, n_q = {b.n_q}{extra}; F(z) corner {d.filter_corner_hz:g} Hz")
     reg = (f"; noise prior: one fictitious measurement every {d.reg_period} updates" if d.reg_period
            else "; no noise prior")

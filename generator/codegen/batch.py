@@ -242,10 +242,11 @@ class _Bank:
             # (iterating over the transposes hands out the sections' columns more cheaply
             # than indexing them one by one)
             ws, s = [], r
-            for awk, cw2k, w2k in zip((self.a1 * self.w1).T, (self.c * self.w2).T, self.w2.T):
+            mcs = np.broadcast_to(self.mc, (self.n_q // 2,))   # one constant, or one a section
+            for awk, cw2k, w2k, mck in zip((self.a1 * self.w1).T, (self.c * self.w2).T, self.w2.T, mcs):
                 wk = (s - awk) + cw2k
                 ws.append(wk)
-                s = (self.mc * wk + awk) + w2k
+                s = (mck * wk + awk) + w2k
             self.w = w = np.array(ws).T
             psi[:, 0::2] = self.g0 * (w - self.b * self.w1)
             psi[:, 1::2] = self.g1 * self.w1

@@ -130,9 +130,15 @@ def check_precision(design, coeffs, prec):
         raise YkgenError(f"precision {prec}: the Laguerre pole rounds onto the unit circle")
     if b["kind"] == "kautz":
         t = np.float32 if prec == "float32" else np.float64
-        if not (abs(t(b["kautz_b"])) < 1 and abs(t(b["kautz_c"])) < 1):
+        if not (np.all(np.abs(np.asarray(b["kautz_b"], t)) < 1) and np.all(np.abs(np.asarray(b["kautz_c"], t)) < 1)):
             raise YkgenError(f"precision {prec}: the Kautz pole pair rounds onto the unit circle; "
                              "use float64 or a larger youla.kautz_damping")
+
+
+def kautz_sections(basis):
+    """Whether a Kautz basis has a pole pair of its own in each section (lists of constants)
+    rather than one pair for all."""
+    return basis["kind"] == "kautz" and np.ndim(basis["kautz_b"]) > 0
 
 
 def _arr(name, values, precision):
@@ -202,10 +208,14 @@ def render(design, precision=None):
         consts += [{"name": "pole", "value": literal(b["pole"], precision)},
                    {"name": "gain", "value": literal(b["gain"], precision)},
                    {"name": "allpass", "value": literal(b["allpass_gain"], precision)}]
+    sections = kautz_sections(b)
     if b["kind"] == "kautz":
-        consts += [{"name": k, "value": literal(v, precision)} for k, v in
-                   (("kb", b["kautz_b"]), ("kc", b["kautz_c"]), ("ka1", b["kautz_a1"]),
-                    ("kmc", -b["kautz_c"]), ("kg0", b["kautz_g0"]), ("kg1", b["kautz_g1"]))]
+        pairs = (("kb", b["kautz_b"]), ("kc", b["kautz_c"]), ("ka1", b["kautz_a1"]),
+                 ("kmc", -np.asarray(b["kautz_c"], float)), ("kg0", b["kautz_g0"]), ("kg1", b["kautz_g1"]))
+        if sections:
+            arrays += [_arr(f"kautz_{k[1:]}", v, precision) for k, v in pairs]
+        else:
+            consts += [{"name": k, "value": literal(v, precision)} for k, v in pairs]
     vf = c.get("vf")
     if vf:
         consts += [{"name": k, "value": literal(vf[v], precision)} for k, v in
@@ -229,7 +239,7 @@ def render(design, precision=None):
                y_fs_literal=literal(design.config["simulation"]["adc_full_scale"], precision),
                u_fs_literal=literal(design.config["simulation"]["dac_full_scale"], precision),
                realization=design.realization, basis=b["kind"], nq=nq, real=real, N=N, NT=NT, NF=NF,
-               NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
+               kautz_sections=sections, NBANK_decl=max(1, bank_len), NU_decl=max(1, nq * (nq - 1) // 2), bank_len=bank_len,
                spacing=b["spacing"], arrays=arrays, consts=consts, linear=linear,
                tmp_size=max([1] + [part["tmp"] for part in linear]), holdoff=int(c["holdoff"]),
                reg_period=reg_period, vf=bool(vf), vf_s0=vf_s0, sv=bool(sv),

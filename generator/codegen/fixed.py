@@ -492,15 +492,18 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
     P["fz_C"], P["F_fzC"] = _dot_words(cs["fz_C"], 0, "F(z)'s output vector")
     b = cs["basis"]
     if b["kind"] == "kautz":
-        consts = {"kb": b["kautz_b"], "kc": b["kautz_c"], "ka1": b["kautz_a1"], "kmc": -b["kautz_c"],
-                  "kg0": b["kautz_g0"], "kg1": b["kautz_g1"]}
+        consts = {"kb": b["kautz_b"], "kc": b["kautz_c"], "ka1": b["kautz_a1"],
+                  "kmc": (-np.asarray(b["kautz_c"], float)).tolist(), "kg0": b["kautz_g0"], "kg1": b["kautz_g1"]}
     elif b["kind"] == "laguerre":
         consts = {"pole": b["pole"], "gain": b["gain"], "allpass": b["allpass_gain"]}
     else:
         consts = {}
-    FK = min(qfmt(max([abs(v) for v in consts.values()] + [0.0]), 2), 30)
+    FK = min(qfmt(max([float(np.max(np.abs(v))) for v in consts.values()] + [0.0]), 2), 30)
     P["FK"] = FK
-    P["bank_consts"] = {k: int(words(v, FK, "a basis constant")[0]) for k, v in consts.items()}
+    # one word a constant, or a list of words where each Kautz section has its own pole pair
+    P["bank_consts"] = {k: (int(words(v, FK, "a basis constant")[0]) if np.ndim(v) == 0
+                            else [int(w) for w in words(np.asarray(v, float), FK, "a basis constant")])
+                        for k, v in consts.items()}
     # coefficients quantized onto their own formats
     P["theta0"] = words(cs["theta0"], F["theta"], "theta0")
     P["reg_rows"] = words(np.asarray(cs["reg_rows"], float).ravel(), F["phi"], "the regularization rows") \
@@ -742,14 +745,16 @@ class QRegulator:
         if self.kind == "kautz":
             s = self.sat(rnd(s_in, shift))
             for k in range(nq // 2):
+                kb, kc, ka1, kmc, kg0, kg1 = (K[n][k] if isinstance(K[n], list) else K[n]
+                                              for n in ("kb", "kc", "ka1", "kmc", "kg0", "kg1"))
                 w1, w2 = int(st["w1"][k]), int(st["w2"][k])
-                aw = K["ka1"] * w1
-                w = self.sat(rnd((s << FK) - aw + K["kc"] * w2, FK))
+                aw = ka1 * w1
+                w = self.sat(rnd((s << FK) - aw + kc * w2, FK))
                 st["w"][k] = w
-                t = self.sat(rnd((w << FK) - K["kb"] * w1, FK))
-                psi[2 * k] = self.sat(rnd(K["kg0"] * t, FK))
-                psi[2 * k + 1] = self.sat(rnd(K["kg1"] * w1, FK))
-                s = self.sat(rnd(K["kmc"] * w + aw + (w2 << FK), FK))
+                t = self.sat(rnd((w << FK) - kb * w1, FK))
+                psi[2 * k] = self.sat(rnd(kg0 * t, FK))
+                psi[2 * k + 1] = self.sat(rnd(kg1 * w1, FK))
+                s = self.sat(rnd(kmc * w + aw + (w2 << FK), FK))
         elif self.kind == "laguerre":
             p = self.sat(rnd(K["pole"] * int(st["p_prev"]) + rnd(s_in, shift), FK))
             st["p"] = p

@@ -193,12 +193,14 @@ class Bank:
             self.s = np.zeros(self.n_q - 1, t)
             self.p = t(0.0)
         elif self.kind == "kautz":
-            self.b = t(c["kautz_b"])
-            self.c = t(c["kautz_c"])
-            self.a1 = t(c["kautz_a1"])      # b (c - 1)
-            self.mc = t(-c["kautz_c"])
-            self.g0 = t(c["kautz_g0"])      # sqrt(1 - c^2)
-            self.g1 = t(c["kautz_g1"])      # sqrt((1 - c^2)(1 - b^2))
+            nk = self.n_q // 2
+            sec = lambda v: np.broadcast_to(np.asarray(v, t), (nk,)).copy()  # noqa: E731
+            self.b = sec(c["kautz_b"])
+            self.c = sec(c["kautz_c"])
+            self.a1 = sec(c["kautz_a1"])      # b (c - 1)
+            self.mc = -sec(c["kautz_c"])
+            self.g0 = sec(c["kautz_g0"])      # sqrt(1 - c^2)
+            self.g1 = sec(c["kautz_g1"])      # sqrt((1 - c^2)(1 - b^2))
             self.w1 = np.zeros(self.n_q // 2, t)
             self.w2 = np.zeros(self.n_q // 2, t)
             self.w = np.zeros(self.n_q // 2, t)    # the newest section values, until the advance
@@ -221,12 +223,12 @@ class Bank:
             s = r
             for k in range(self.n_q // 2):
                 w1, w2 = self.w1[k], self.w2[k]
-                aw = self.a1 * w1
-                w = (s - aw) + self.c * w2
+                aw = self.a1[k] * w1
+                w = (s - aw) + self.c[k] * w2
                 self.w[k] = w
-                psi[2 * k] = self.g0 * (w - self.b * w1)
-                psi[2 * k + 1] = self.g1 * w1
-                s = (self.mc * w + aw) + w2
+                psi[2 * k] = self.g0[k] * (w - self.b[k] * w1)
+                psi[2 * k + 1] = self.g1[k] * w1
+                s = (self.mc[k] * w + aw) + w2
         else:
             self.r = r
             psi[0] = r

@@ -158,7 +158,12 @@ def build(cfg, base=".", file=None, plant=None):
         pole = float(np.exp(-2 * np.pi * fc * pl.dt))
     try:
         kb = kc = fk = 0.0
-        if y["basis"] == "kautz":
+        if y["basis"] == "kautz" and y["kautz_frequency_hz"] == "tones":
+            st = sorted(tones)
+            fk = [float(st[k % len(st)]) for k in range(y["n_q"] // 2)]
+            pairs = [youla.kautz_parameters(f, y["kautz_damping"], pl.dt) for f in fk]
+            kb, kc = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+        elif y["basis"] == "kautz":
             fk = fc if y["kautz_frequency_hz"] == cfgmod.AUTO else y["kautz_frequency_hz"]
             if not 0 < fk < 0.5 * pl.fs:
                 raise YkgenError(f"the Kautz frequency {fk:g} Hz must lie between 0 and the Nyquist "
@@ -311,7 +316,7 @@ def _check_rates(cfg, pl, file):
     for key in ("central.reference_frequency_hz", "youla.kautz_frequency_hz", "youla.filter_corner_hz"):
         sect, k = key.split(".")
         f = cfg[sect][k]
-        if f == cfgmod.AUTO:
+        if f == cfgmod.AUTO or f == "tones":
             continue
         if not lo <= f < nyq:
             raise YkgenError(f"must lie between {lo:g} Hz (fs x {MIN_FREQUENCY_FRACTION:g}) and the Nyquist "
@@ -343,6 +348,12 @@ def _linear(A, inputs, outputs, kind, what, remedy=DENSE_REMEDY):
     c = {"kind": "modal", "pair_re": m.pair_re, "pair_im": m.pair_im, "real": m.real_diag,
          "dense": m.dense_block, "n_pairs": m.n_pairs, "n_real": m.n_real, "n_dense": m.n_dense}
     return c, [m.to_modal(b) for b in inputs], [m.from_modal(o) for o in outputs]
+
+
+def _plain(v):
+    """A float, or a list of floats (a Kautz basis with a pole pair per section)."""
+    v = np.asarray(v, float)
+    return float(v) if v.ndim == 0 else [float(x) for x in v]
 
 
 def _modal_matrix(part):
@@ -377,9 +388,10 @@ def coefficients(d, realization=None):
     b = d.basis
     basis = {"kind": b.kind, "n_q": b.n_q, "spacing": b.spacing, "pole": b.pole,
              "gain": float(np.sqrt(1 - b.pole ** 2)), "allpass_gain": float(1 - b.pole ** 2),
-             "kautz_b": b.kautz_b, "kautz_c": b.kautz_c, "kautz_a1": b.kautz_b * (b.kautz_c - 1),
-             "kautz_g0": float(np.sqrt(1 - b.kautz_c ** 2)),
-             "kautz_g1": float(np.sqrt((1 - b.kautz_c ** 2) * (1 - b.kautz_b ** 2)))}
+             "kautz_b": _plain(b.kautz_b), "kautz_c": _plain(b.kautz_c),
+             "kautz_a1": _plain(np.asarray(b.kautz_b) * (np.asarray(b.kautz_c) - 1)),
+             "kautz_g0": _plain(np.sqrt(1 - np.asarray(b.kautz_c) ** 2)),
+             "kautz_g1": _plain(np.sqrt((1 - np.asarray(b.kautz_c) ** 2) * (1 - np.asarray(b.kautz_b) ** 2)))}
     return {
         "observer": obs, "obs_B": oB, "obs_L": oL, "obs_C": oC, "obs_F": oF,
         "t12": t12, "t12_B": tB, "t12_C": tC,

@@ -66,8 +66,13 @@ class Basis:
         if self.kind == "kautz":
             if self.n_q % 2:
                 raise YkgenError(f"the Kautz basis comes in pairs: n_q must be even, got {self.n_q}")
-            if not (abs(self.kautz_b) < 1.0 and abs(self.kautz_c) < 1.0):
+            if not (np.all(np.abs(self.kautz_b) < 1.0) and np.all(np.abs(self.kautz_c) < 1.0)):
                 raise YkgenError("the Kautz pole pair must lie inside the unit circle")
+
+    def section(self, k):
+        """(b, c) of the Kautz basis's section k: one pair for all, or one pair per section."""
+        b, c = np.atleast_1d(self.kautz_b), np.atleast_1d(self.kautz_c)
+        return float(b[k % len(b)]), float(c[k % len(c)])
 
     @property
     def n_states(self):
@@ -89,7 +94,7 @@ class Basis:
             first = np.sqrt(1 - a * a) / (1 - a * zi)
             allpass = (zi - a) / (1 - a * zi)
             return first[:, None] * allpass[:, None] ** q[None, :]
-        if self.kind == "kautz":
+        if self.kind == "kautz" and np.ndim(self.kautz_b) == 0:
             b, c = self.kautz_b, self.kautz_c
             den = z * z + b * (c - 1) * z - c
             ap = (-c * z * z + b * (c - 1) * z + 1) / den
@@ -97,6 +102,17 @@ class Basis:
             odd = np.sqrt((1 - c * c) * (1 - b * b)) * z / den
             pair = ap[:, None] ** (q[None, :] // 2)
             return np.where(q[None, :] % 2 == 0, even[:, None], odd[:, None]) * pair
+        if self.kind == "kautz":
+            # a pole pair per section: the all-pass factors of the sections before q multiply
+            out = np.empty((len(z), self.n_q), complex)
+            pair = np.ones(len(z), complex)
+            for k in range(self.n_q // 2):
+                b, c = self.section(k)
+                den = z * z + b * (c - 1) * z - c
+                out[:, 2 * k] = np.sqrt(1 - c * c) * z * (z - b) / den * pair
+                out[:, 2 * k + 1] = np.sqrt((1 - c * c) * (1 - b * b)) * z / den * pair
+                pair = pair * (-c * z * z + b * (c - 1) * z + 1) / den
+            return out
         return z[:, None] ** (-(q * self.spacing))[None, :]
 
 
@@ -249,13 +265,13 @@ def q_state_space(basis, Fz, theta):
     ch = _Chain(Fz.A, Fz.B, Fz.C, 0.0)
     out = []
     if basis.kind == "kautz":
-        b, c = basis.kautz_b, basis.kautz_c
-        den = [1.0, b * (c - 1), -c]
-        even = _block(np.sqrt(1 - c * c) * np.array([1.0, -b, 0.0]), den)
-        odd = _block(np.sqrt((1 - c * c) * (1 - b * b)) * np.array([0.0, 1.0, 0.0]), den)
-        ap = _block([-c, b * (c - 1), 1.0], den)
         sig = 0
         for k in range(basis.n_q // 2):
+            b, c = basis.section(k)
+            den = [1.0, b * (c - 1), -c]
+            even = _block(np.sqrt(1 - c * c) * np.array([1.0, -b, 0.0]), den)
+            odd = _block(np.sqrt((1 - c * c) * (1 - b * b)) * np.array([0.0, 1.0, 0.0]), den)
+            ap = _block([-c, b * (c - 1), 1.0], den)
             out += [ch.filter(sig, even), ch.filter(sig, odd)]
             if k + 1 < basis.n_q // 2:
                 sig = ch.filter(sig, ap)
