@@ -86,7 +86,7 @@ SLOW_TESTS = ("test_bit_exact_full_scenarios", "test_bit_exact_random_plants", "
               "test_bit_exact_host_strut", "test_bit_exact_every_basis", "test_formats_hold_runs",
               "test_q31_generate_and_verify", "test_a_random_plant_in_q31", "test_no_undefined_behaviour",
               "test_saturates_and_counts", "test_formats_follow_the_design", "test_rtl_runs_the_q31",
-              "test_bit_exact_fault_scenarios", "test_gipsa_on_a_core")
+              "test_bit_exact_fault_scenarios", "test_gipsa_on_a_core", "test_tones_a_decade_apart")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -104,3 +104,16 @@ def test_models_in_poor_coordinates_design_across_the_family():
         _, ss, tones, _ = random_family(seed)
         d = D.from_model(ss, overrides={"youla.tones_hz": tones})
         assert np.max(np.abs(np.linalg.eigvals(d.central.Atil + np.outer(d.central.Btil, d.central.F)))) < 1.0
+
+
+def test_tones_a_decade_apart_need_a_pole_pair_at_each():
+    """Seed 47: tones at 101.8, 1209.8 and 2168.4 Hz (8 kHz). One Kautz pair at their geometric
+    mean cannot make Q large at the highest without making it large between them too: the
+    least-squares adaptation then keeps theta small there (the sensor noise it would amplify
+    outweighs the tone) and the tone stays. A pair at each tone (docs/design-file.md) lets
+    every tone be cancelled."""
+    one = B.trial(47, "ss")
+    assert one["tones"] == [101.8, 1209.8, 2168.4] and one["fs"] == 8000.0   # as docs/plant.md says
+    each = B.trial(47, "ss", extra={"youla.kautz_frequency_hz": "tones"})
+    assert one["stage"] == "simulate" and one["min_tone_suppression_db"] < B.ATTENUATION_DB, one
+    assert each["stage"] == "ok" and each["min_tone_suppression_db"] >= B.ATTENUATION_DB, each
