@@ -2,9 +2,10 @@
  * ykrt.h: the hand-written runtime of ykgen regulators (C99, no heap, no recursion, no libm).
  *
  * Every function is static: a generated NAME.c defines YKRT_REAL (float or double) and
- * YKRT_LAGUERRE, YKRT_KAUTZ or YKRT_DELAY (the basis bank it uses) and YKRT_DENSE for the dense
- * realization, and includes this file once, so two regulators of different precision or prefix link into one
- * program without clashes, and the compiler sees each call with its constant dimensions.
+ * YKRT_LAGUERRE, YKRT_KAUTZ, YKRT_KAUTZ_SECTIONS or YKRT_DELAY (the basis bank it uses) and
+ * YKRT_DENSE for the dense realization, and includes this file once, so two regulators of
+ * different precision or prefix link into one program without clashes, and the compiler sees
+ * each call with its constant dimensions.
  *
  * The order of every floating-point operation is part of the contract with the Python
  * reference model (generator/reference.py and generator/rls.py), which performs the same
@@ -158,7 +159,7 @@ static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
 
 #endif /* YKRT_LAGUERRE */
 
-#ifdef YKRT_KAUTZ
+#if defined(YKRT_KAUTZ) || defined(YKRT_KAUTZ_SECTIONS)
 /*
  * Two-parameter Kautz bank, output: nq/2 second-order sections in cascade. Section k, with
  * w1 = w(k-1), w2 = w(k-2) of that section and s its input (r for the first):
@@ -184,7 +185,7 @@ static void ykrt_laguerre_adv(int nq, ykrt_real a, ykrt_real c, ykrt_real p,
         s = s + w2;                                               \
     } while (0)
 
-#ifndef YKRT_KAUTZ_SECTIONS
+#ifdef YKRT_KAUTZ
 static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_real mc,
                            ykrt_real g0, ykrt_real g1, ykrt_real *state, ykrt_real r, ykrt_real *psi)
 {
@@ -195,7 +196,9 @@ static void ykrt_kautz_out(int nq, ykrt_real b, ykrt_real c, ykrt_real a1, ykrt_
         YKRT_KAUTZ_SECTION(b, c, a1, mc, g0, g1);
     }
 }
-#else
+#endif
+
+#ifdef YKRT_KAUTZ_SECTIONS
 /* The same bank with a pole pair of its own in each section (youla.kautz_frequency_hz =
    "tones"): section k's constants are b[k], c[k], a1[k], mc[k], g0[k] and g1[k]. */
 static void ykrt_kautz_out_k(int nq, const ykrt_real *b, const ykrt_real *c, const ykrt_real *a1,
@@ -221,7 +224,7 @@ static void ykrt_kautz_adv(int nq, ykrt_real *state)
         state[2 * k] = state[2 * nk + k];
     }
 }
-#endif /* YKRT_KAUTZ */
+#endif /* YKRT_KAUTZ || YKRT_KAUTZ_SECTIONS */
 
 #ifdef YKRT_DELAY
 /*

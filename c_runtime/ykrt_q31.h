@@ -206,7 +206,7 @@ static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int32_t p, const int3
 }
 #endif /* YKRT_LAGUERRE */
 
-#ifdef YKRT_KAUTZ
+#if defined(YKRT_KAUTZ) || defined(YKRT_KAUTZ_SECTIONS)
 /*
  * Kautz bank, output: the float runtime's sections (ykrt.h) on words, each sum exact and
  * rounded once by fk bits:
@@ -228,7 +228,7 @@ static void ykq_laguerre_adv(int nq, int32_t a, int32_t c, int32_t p, const int3
         s = ykq_sat(ykq_rnd(YKQ_MUL(MC, w) + aw + YKQ_SHL(w2, YKQ_FK), YKQ_FK), nsat);                 \
     } while (0)
 
-#ifndef YKRT_KAUTZ_SECTIONS
+#ifdef YKRT_KAUTZ
 static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, int32_t g0,
                           int32_t g1, int32_t *state, int32_t r, int in_shift,
                           int32_t *psi, uint32_t *nsat)
@@ -240,7 +240,9 @@ static void ykq_kautz_out(int nq, int32_t b, int32_t c, int32_t a1, int32_t mc, 
         YKQ_KAUTZ_SECTION(b, c, a1, mc, g0, g1);
     }
 }
-#else
+#endif
+
+#ifdef YKRT_KAUTZ_SECTIONS
 /* The same bank with a pole pair of its own in each section: section k's constants are b[k],
    c[k], a1[k], mc[k], g0[k] and g1[k]. */
 static void ykq_kautz_out_k(int nq, const int32_t *b, const int32_t *c, const int32_t *a1,
@@ -266,7 +268,7 @@ static void ykq_kautz_adv(int nq, int32_t *state)
         state[2 * k] = state[2 * nk + k];
     }
 }
-#endif /* YKRT_KAUTZ */
+#endif /* YKRT_KAUTZ || YKRT_KAUTZ_SECTIONS */
 
 #ifdef YKRT_DELAY
 /* Delay bank on a circular buffer (as ykrt.h): psi_0 = r, psi_q = logical[q spacing - 1]. */

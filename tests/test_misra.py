@@ -19,7 +19,8 @@ def deviations():
 
 
 @pytest.mark.parametrize("ov", [{}, {"youla.basis": "spaced_delay", "youla.n_q": 6, "precision": "float64"},
-                                {"youla.basis": "laguerre", "realization.kind": "dense"}])
+                                {"youla.basis": "laguerre", "realization.kind": "dense"},
+                                {"youla.kautz_frequency_hz": "tones"}])
 def test_misra_rules_reported_are_the_documented_deviations(tmp_path, ov):
     d = D.load_design("strut", {"name": "ms", **ov})
     out = tmp_path / "g"
