@@ -29,10 +29,11 @@ SECONDS = 4.0
 ATTENUATION_DB = 20.0
 
 
-def trial(seed, form, precision="float32", extra=None):
+def trial(seed, form, precision="float32", extra=None, check=True):
     """One plant in one form: a dict with the stage reached ('design', 'generate', 'verify',
-    'simulate' or 'ok'), the refusal's message if any, and the figures. q31 runs the compiled
-    C (bit-exact with its integer reference, which verify checks) and counts its clips."""
+    'simulate' or 'ok'), the refusal's message if any, and the figures. The simulation runs the
+    compiled C (bit-exact with the reference, which verify checks); q31 counts its clips.
+    ``check=False`` skips the verification (where another test proves the bits)."""
     from ykgen.design import assembly as D
     from ykgen.codegen import emit, verify as V
     from ykgen.analysis import simulate as S
@@ -58,15 +59,17 @@ def trial(seed, form, precision="float32", extra=None):
         with tempfile.TemporaryDirectory() as tmp:
             emit.generate(d, Path(tmp) / "g")
             out["stage"] = "verify"
-            rep = V.verify_dir(d, Path(tmp) / "g", d.precision, scenarios=(), random_runs=2, random_samples=400)
-            if not rep.ok:
+            rep = V.verify_dir(d, Path(tmp) / "g", d.precision, scenarios=(), random_runs=2, random_samples=400) \
+                if check else None
+            if rep is not None and not rep.ok:
                 out["reason"] = f"MISMATCH {rep.mismatch}"
                 return out
         out["stage"] = "simulate"
         sc = S.Scenario("tones", [tones], SECONDS, amp, noise_std=NOISE_FRACTION * amp, settle_s=2.0, seed=seed)
-        reg = V.compiled(d, "q31")() if precision == "q31" else None
+        # the generated C compiled on this host: the reference's bits (verify), and fast
+        reg = V.compiled(d, precision)()
         m = S.run(d, sc, regulator=reg).metrics["segments"][0]
-        if reg is not None:
+        if precision == "q31":
             out["clipped_words"] = int(reg.s.n_qsat)
         out["attenuation_db"] = m["attenuation_db"]
         out["min_tone_suppression_db"] = m["min_tone_suppression_db"]

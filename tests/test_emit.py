@@ -170,7 +170,8 @@ def _build(tmp_path, out, name, extra=()):
                                 {"youla.kautz_frequency_hz": "tones"},
                                 {"youla.kautz_frequency_hz": "tones", "precision": "q31"}])
 def test_strict_warnings_gcc_and_clang(tmp_path, ov):
-    for spec in ("strut", "gipsa"):
+    # the per-section Kautz kernels on one plant: a second one adds its q31 plan, not a kernel
+    for spec in ("strut",) if "youla.kautz_frequency_hz" in ov else ("strut", "gipsa"):
         d, out = gen(tmp_path, spec, name=spec, **ov)
         _build(tmp_path, out, spec)
         subprocess.run([*CLANG, *STRICT, "-c", str(out / f"{spec}.c"), "-o", str(tmp_path / "c.o")], check=True)

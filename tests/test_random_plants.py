@@ -112,8 +112,8 @@ def test_tones_a_decade_apart_need_a_pole_pair_at_each():
     least-squares adaptation then keeps theta small there (the sensor noise it would amplify
     outweighs the tone) and the tone stays. A pair at each tone (docs/design-file.md) lets
     every tone be cancelled."""
-    one = B.trial(47, "ss")
+    one = B.trial(47, "ss", check=False)
     assert one["tones"] == [101.8, 1209.8, 2168.4] and one["fs"] == 8000.0   # as docs/plant.md says
-    each = B.trial(47, "ss", extra={"youla.kautz_frequency_hz": "tones"})
+    each = B.trial(47, "ss", extra={"youla.kautz_frequency_hz": "tones"}, check=False)
     assert one["stage"] == "simulate" and one["min_tone_suppression_db"] < 3.0, one   # not at all
     assert each["stage"] == "ok" and each["min_tone_suppression_db"] >= B.ATTENUATION_DB, each
