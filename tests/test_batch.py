@@ -139,6 +139,8 @@ def counters(refs):
 
 
 def _basis_overrides(basis):
+    if basis == "kautz_tones":      # the Kautz basis with a pole pair at each design tone
+        return {"youla.basis": "kautz", "youla.kautz_frequency_hz": "tones"}
     ov = {"youla.basis": basis}
     if basis == "spaced_delay":
         ov.update({"youla.n_q": 6, "youla.spacing": 3})
@@ -152,13 +154,15 @@ CASES = [("strut", "kautz", "modal", "float32"), ("strut", "kautz", "dense", "fl
          ("strut", "delay", "modal", "float32"), ("strut", "delay", "dense", "float64"),
          ("strut", "spaced_delay", "modal", "float64"), ("strut", "spaced_delay", "dense", "float32"),
          ("gipsa", "kautz", "modal", "float64"), ("gipsa", "kautz", "dense", "float32"),
-         ("gipsa", "spaced_delay", "modal", "float32"), ("gipsa", "spaced_delay", "dense", "float64")]
+         ("gipsa", "spaced_delay", "modal", "float32"), ("gipsa", "spaced_delay", "dense", "float64"),
+         ("strut", "kautz_tones", "modal", "float32")]
 
 
 @pytest.mark.parametrize("spec,basis,realization,precision", CASES)
 def test_batch_is_bit_identical_to_single_regulators(spec, basis, realization, precision):
     c = coeffs(spec, realization, **_basis_overrides(basis))
-    assert c["observer"]["kind"] == realization and c["basis"]["kind"] == basis
+    assert c["observer"]["kind"] == realization and c["basis"]["kind"] == basis.split("_tones")[0]
+    assert (np.ndim(c["basis"]["kautz_b"]) > 0) == basis.endswith("_tones")
     Y, A = inputs(c, 4, 160, seed=CASES.index((spec, basis, realization, precision)))
     first, refs, seen = lockstep(c, precision, Y, A)
     assert first == {}, first

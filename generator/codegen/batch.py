@@ -214,6 +214,7 @@ class _Bank:
         elif self.kind == "kautz":
             self.b, self.c, self.a1, self.mc, self.g0, self.g1 = (
                 _const(v, t) for v in (ref.b, ref.c, ref.a1, ref.mc, ref.g0, ref.g1))
+            self.mcs = list(np.broadcast_to(self.mc, (self.n_q // 2,)))   # each section's -c
             self.w1 = np.zeros((R, self.n_q // 2), t)
             self.w2 = np.zeros((R, self.n_q // 2), t)
             self.w = np.zeros((R, self.n_q // 2), t)
@@ -242,8 +243,7 @@ class _Bank:
             # (iterating over the transposes hands out the sections' columns more cheaply
             # than indexing them one by one)
             ws, s = [], r
-            mcs = np.broadcast_to(self.mc, (self.n_q // 2,))   # one constant, or one a section
-            for awk, cw2k, w2k, mck in zip((self.a1 * self.w1).T, (self.c * self.w2).T, self.w2.T, mcs):
+            for awk, cw2k, w2k, mck in zip((self.a1 * self.w1).T, (self.c * self.w2).T, self.w2.T, self.mcs):
                 wk = (s - awk) + cw2k
                 ws.append(wk)
                 s = (mck * wk + awk) + w2k

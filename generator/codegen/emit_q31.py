@@ -81,7 +81,6 @@ def context(design, P, NAME, name):
     consts = [{"name": "sh_" + k.lower(), "value": str(v)} for k, v in S.items()]
     ints = {"umax_u": P["UMAX_u"], "umax_yq": P["UMAX_yq"], "ymax": P["YMAX"], "tmax": P["TMAX"],
             "p0": P["P0"], "dmax": P["DMAX"], "il": P["IL"], "u_lim": P["U_LIM"]}
-    sections = any(isinstance(v, list) for v in P["bank_consts"].values())
     for k, v in P["bank_consts"].items():
         if isinstance(v, list):     # a Kautz pole pair per section: arrays kautz_b, kautz_c, ...
             arrays.append(dict(name=f"kautz_{k[1:]}", **_body(np.asarray(v, np.int64))))
@@ -100,7 +99,6 @@ def context(design, P, NAME, name):
     q = {"F_y": F["y"], "F_u": F["u"], "F_theta": F["theta"]}
     ud = [("U", F["U"]), ("PHI", F["phi"]), ("F", F["f"]), ("D", F["D"]), ("G", F["g"]), ("BETA", F["beta"])]
     return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True, fa=P["FA"], fk=P["FK"], ud_formats=ud,
-                kautz_sections=sections,
                 tmp_size=max([1] + [part["tmp"] for part in linear]),
                 vf_s0=str(int(P["VF_S0"])) if P["vf"] else "0", division=P["division"],
                 newton_c1=fixed.NEWTON_C1, newton_c2=fixed.NEWTON_C2, version=__version__)

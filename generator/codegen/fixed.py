@@ -679,6 +679,11 @@ class QRegulator:
         self.adapt = True
         nq = self.n_q
         self.bank_len = {"laguerre": nq, "kautz": 3 * nq // 2}.get(self.kind, (nq - 1) * self.spacing)
+        if self.kind == "kautz":
+            # each section's (kb, kc, ka1, kmc, kg0, kg1): one pair for all, or one a section
+            K = P["bank_consts"]
+            self.sections = [tuple(K[n][k] if isinstance(K[n], list) else K[n]
+                                   for n in ("kb", "kc", "ka1", "kmc", "kg0", "kg1")) for k in range(nq // 2)]
         self.reset_state()
 
     # -- helpers --
@@ -744,9 +749,7 @@ class QRegulator:
         psi = np.zeros(nq, np.int64)
         if self.kind == "kautz":
             s = self.sat(rnd(s_in, shift))
-            for k in range(nq // 2):
-                kb, kc, ka1, kmc, kg0, kg1 = (K[n][k] if isinstance(K[n], list) else K[n]
-                                              for n in ("kb", "kc", "ka1", "kmc", "kg0", "kg1"))
+            for k, (kb, kc, ka1, kmc, kg0, kg1) in enumerate(self.sections):
                 w1, w2 = int(st["w1"][k]), int(st["w2"][k])
                 aw = ka1 * w1
                 w = self.sat(rnd((s << FK) - aw + kc * w2, FK))
