@@ -25,7 +25,9 @@ import numpy as np
 TONE_AMPLITUDE = 0.5
 MAX_COMMAND_PER_TONE = 2.0
 NOISE_FRACTION = 0.025
-SECONDS = 4.0
+SECONDS = 2.0
+SETTLE_S = 2.0
+SETTLE_PERIODS = 50
 ATTENUATION_DB = 20.0
 
 
@@ -65,7 +67,9 @@ def trial(seed, form, precision="float32", extra=None, check=True):
                 out["reason"] = f"MISMATCH {rep.mismatch}"
                 return out
         out["stage"] = "simulate"
-        sc = S.Scenario("tones", [tones], SECONDS, amp, noise_std=NOISE_FRACTION * amp, settle_s=2.0, seed=seed)
+        settle = max(SETTLE_S, SETTLE_PERIODS / min(tones))
+        sc = S.Scenario("tones", [tones], settle + SECONDS, amp, noise_std=NOISE_FRACTION * amp, settle_s=settle,
+                        seed=seed)
         # the generated C compiled on this host: the reference's bits (verify), and fast
         reg = V.compiled(d, precision)()
         m = S.run(d, sc, regulator=reg).metrics["segments"][0]

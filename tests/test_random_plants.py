@@ -110,10 +110,50 @@ def test_tones_a_decade_apart_need_a_pole_pair_at_each():
     """Seed 47: tones at 101.8, 1209.8 and 2168.4 Hz (8 kHz). One Kautz pair at their geometric
     mean cannot make Q large at the highest without making it large between them too: the
     least-squares adaptation then keeps theta small there (the sensor noise it would amplify
-    outweighs the tone) and the tone stays. A pair at each tone (docs/design-file.md) lets
-    every tone be cancelled."""
-    one = B.trial(47, "ss", check=False)
+    outweighs the tone) and the tone stays. A pair at each tone (docs/design-file.md), which
+    "auto" chooses for tones this far apart, lets every tone be cancelled."""
+    mean = float(np.sqrt(101.8 * 2168.4))
+    one = B.trial(47, "ss", extra={"youla.kautz_frequency_hz": mean}, check=False)
     assert one["tones"] == [101.8, 1209.8, 2168.4] and one["fs"] == 8000.0   # as docs/plant.md says
-    each = B.trial(47, "ss", extra={"youla.kautz_frequency_hz": "tones"}, check=False)
+    auto = B.trial(47, "ss", check=False)
     assert one["stage"] == "simulate" and one["min_tone_suppression_db"] < 3.0, one   # not at all
-    assert each["stage"] == "ok" and each["min_tone_suppression_db"] >= B.ATTENUATION_DB, each
+    assert auto["stage"] == "ok" and auto["min_tone_suppression_db"] >= B.ATTENUATION_DB, auto
+
+
+def test_auto_kautz_pairs_follow_the_spread_of_the_design_tones():
+    """One pair at the geometric mean for tones within KAUTZ_AUTO_SPREAD of each other (the
+    built-in examples), a pair per tone beyond it; a number always gives one pair."""
+    strut = D.load_design("strut")
+    assert np.ndim(strut.basis.kautz_hz) == 0 and strut.basis.kautz_hz == pytest.approx(np.sqrt(35.0 * 105.0))
+    _, ss, tones, _ = random_family(47)
+    wide = D.from_model(ss, overrides={"youla.tones_hz": tones})
+    assert list(wide.basis.kautz_hz) == [101.8, 1209.8, 2168.4, 101.8, 1209.8]
+    assert D.kautz_per_tone("auto", [10.0, 10.0 * D.KAUTZ_AUTO_SPREAD]) is False
+    assert D.kautz_per_tone("auto", [10.0, 10.0 * D.KAUTZ_AUTO_SPREAD * 1.01]) is True
+    one = D.from_model(ss, overrides={"youla.tones_hz": tones, "youla.kautz_frequency_hz": 500.0})
+    assert np.ndim(one.basis.kautz_hz) == 0
+
+
+def test_a_transfer_function_with_an_ill_conditioned_eigenbasis_is_realized_modally():
+    """Seed 51 as a transfer function (order 18): its companion form's eigenvector matrix maps
+    the output row with a 1.7 % error, beyond what the polynomial itself is known to (one
+    rounding of its entries moves the response by 0.25 %), so the plant kept the companion
+    coordinates and the observer's modal realization was refused. With the output row fitted to
+    the model's response, the plant is in modal form and the response is the polynomial's."""
+    import control
+    from ykgen.design import plant as P
+    from ykgen.design.realization import _diagonal_blocks
+    tf, _, tones, _ = random_family(51)
+    s = control.ss(tf)
+    user = P.StateSpace(s.A, s.B.ravel(), s.C.ravel(), float(tf.dt))
+    c = P.conditioned(user)
+    assert max(_diagonal_blocks(c.A)) <= 2
+    z = P._grid(c)
+    g, gc = P._response(user, z), P._response(c, z)
+    dev = np.max(np.abs(g - gc)) / np.max(np.abs(g))
+    assert dev <= P.CONDITIONED_FACTOR * P.rounding_sensitivity(user, z)
+    d = D.from_model(tf, overrides={"youla.tones_hz": tones})
+    from ykgen.codegen import emit
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        emit.generate(d, Path(tmp) / "g")

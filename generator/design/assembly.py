@@ -158,7 +158,7 @@ def build(cfg, base=".", file=None, plant=None):
         pole = float(np.exp(-2 * np.pi * fc * pl.dt))
     try:
         kb = kc = fk = 0.0
-        if y["basis"] == "kautz" and y["kautz_frequency_hz"] == "tones":
+        if y["basis"] == "kautz" and kautz_per_tone(y["kautz_frequency_hz"], tones):
             st = sorted(tones)
             fk = [float(st[k % len(st)]) for k in range(y["n_q"] // 2)]
             pairs = [youla.kautz_parameters(f, y["kautz_damping"], pl.dt) for f in fk]
@@ -246,11 +246,13 @@ def tone_set_thetas(G, cen, basis, Fz, tones):
             for ts in sets]
 
 
-#: adaptation.p0 = "auto": this times the largest |theta*|^2 (the strut example's P(0) = 200
-#: at its largest |theta*| of 0.79), within P0_AUTO_RANGE. A prior far wider than theta's own
-#: scale makes the first updates fit single samples, and the start-up transient of Q's output
-#: then reaches the measurement limit.
-P0_PER_THETA2 = 320.0
+#: adaptation.p0 = "auto": this times the largest |theta*|^2, within P0_AUTO_RANGE: a prior
+#: standard deviation of about 4.5 |theta*|, wide enough for tones away from the design tones
+#: (forgetting erodes the prior within a few hundred samples anyway). A prior far wider than
+#: theta's own scale makes the first updates fit single samples: theta then starts at many
+#: times theta*, where the loop is unstable, and the burst rings the plant's lightly damped
+#: modes for seconds (the random-plant family at 320 x: seeds 3, 66 and 183).
+P0_PER_THETA2 = 20.0
 P0_AUTO_RANGE = (1e-6, 1e10)
 
 
@@ -301,6 +303,19 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
 #: The lowest frequency a design key may name, as a fraction of the sample rate: below it the
 #: poles it places are within 1e-4 of z = 1 and the design's matrices are singular in float64.
 MIN_FREQUENCY_FRACTION = 1e-5
+
+
+#: youla.kautz_frequency_hz = "auto": one pole pair at the design tones' geometric mean while
+#: the highest is at most this many times the lowest (the strut's x3, GIPSA's x1.5: tones that
+#: move, as in case two, adapt fastest there), a pair at each tone beyond it, where one pair
+#: cannot make Q large at the outer tones without amplifying the sensor noise between them (the
+#: random-plant family's single-pair shortfalls begin at x3.9, docs/plant.md).
+KAUTZ_AUTO_SPREAD = 3.5
+
+
+def kautz_per_tone(setting, tones):
+    """Whether youla.kautz_frequency_hz = ``setting`` gives each section a pair at a design tone."""
+    return setting == "tones" or (setting == cfgmod.AUTO and max(tones) > KAUTZ_AUTO_SPREAD * min(tones))
 
 
 #: youla.filter_corner_hz = "auto": this factor above the highest design tone (the strut's

@@ -137,11 +137,35 @@ def conditioned(ss):
         out = StateSpace(m.A.copy(), b / s, c * s, ss.dt)
         if _same_response(ss, out):
             return out
+        # The eigenvalues are backward stable, but mapping C through an ill-conditioned
+        # eigenvector matrix (a companion form's Vandermonde) is not: fit the output row to the
+        # model's own response instead, the poles fixed (the residue step of vector fitting).
+        out = _refit_output(ss, out)
+        if out is not None and _same_response(ss, out):
+            return out
     except (YkgenError, np.linalg.LinAlgError):
         pass
     _, T = scipy.linalg.matrix_balance(ss.A)
     Tinv = np.linalg.inv(T)
     return StateSpace(Tinv @ ss.A @ T, Tinv @ ss.B, ss.C @ T, ss.dt)
+
+
+def _refit_output(ss, modal):
+    """``modal`` with its output row refitted, by linear least squares over conditioned()'s
+    grid, to the response of ``ss``; None where the fit is singular."""
+    z = _grid(modal)
+    g = _response(ss, z)
+    n = modal.n
+    X = np.empty((len(z), n), complex)
+    for i, zi in enumerate(z):
+        X[i] = np.linalg.solve(zi * np.eye(n) - modal.A, modal.B)
+    M = np.vstack([X.real, X.imag])
+    y = np.concatenate([g.real, g.imag])
+    col = np.linalg.norm(M, axis=0)
+    if not np.all(np.isfinite(col)) or np.min(col) <= 0:
+        return None
+    c, *_ = np.linalg.lstsq(M / col, y, rcond=None)
+    return StateSpace(modal.A, modal.B, c / col, ss.dt)
 
 
 #: conditioned(): the new coordinates' frequency response must lie within this of the
