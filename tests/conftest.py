@@ -16,6 +16,17 @@ import pytest  # noqa: E402
 from ykgen.design import assembly as D  # noqa: E402
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _build_cache(tmp_path_factory):
+    """One folder of compiled regulators for the whole session (ykgen.codegen.verify,
+    BUILD_CACHE_VARIABLE): the workers and the commands they start compile each source once."""
+    root = tmp_path_factory.getbasetemp()
+    if root.name.startswith("popen-gw"):
+        root = root.parent
+    from ykgen.codegen.verify import BUILD_CACHE_VARIABLE
+    os.environ.setdefault(BUILD_CACHE_VARIABLE, str(root / "compiled"))
+
+
 @pytest.fixture(scope="session")
 def strut():
     return D.load_design("strut")

@@ -431,3 +431,37 @@ def test_cppcheck_clean(tmp_path, ov):
                         "--error-exitcode=1", "--quiet", "-I", str(out), str(out / "cc.c")],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_the_build_cache_keys_on_every_source_and_the_compiler_settings(tmp_path, monkeypatch):
+    """A compiled module is reused only for the same sources, headers and compiler settings:
+    any byte of them changed gives another key (and so a fresh compile)."""
+    d, out = gen(tmp_path, "strut")
+    key = V.source_key(out, "g")
+    assert key == V.source_key(out, "g")
+    h = out / "ykrt.h"
+    h.write_text(h.read_text() + "\n")
+    assert V.source_key(out, "g") != key
+    key2 = V.source_key(out, "g")
+    monkeypatch.setenv("CFLAGS", "-O0")
+    assert V.source_key(out, "g") != key2
+    assert V.source_key(out, "nosuch") is None
+
+
+def test_a_module_in_the_build_cache_is_loaded_without_compiling(tmp_path, monkeypatch):
+    import cffi
+    d = D.load_design("strut", {"name": "cached"})
+    monkeypatch.setenv(V.BUILD_CACHE_VARIABLE, str(tmp_path / "cache"))
+    monkeypatch.setattr(V, "_BUILT", {})
+    first = V.compiled(d)()
+    kept = list((tmp_path / "cache").glob("_ykv_cached_*.so"))
+    assert len(kept) == 1
+    monkeypatch.setattr(V, "_BUILT", {})
+
+    def no_compiler(*a, **k):
+        raise AssertionError("compiled again")
+    monkeypatch.setattr(cffi.FFI, "compile", no_compiler)
+    again = V.compiled(d)()
+    first.update(0.25)
+    again.update(0.25)
+    assert first.output() == again.output()

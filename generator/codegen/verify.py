@@ -64,6 +64,12 @@ def build(directory, name):
     hdr = directory / f"{name}.h"
     if not hdr.exists():
         raise YkgenError(f"no {name}.h in '{directory}'")
+    # One process often compiles the same C again (verify, then simulate on the C engine, for
+    # each scenario): the same sources and flags give the same library, which keeps no state
+    # of its own (the regulator's state is the caller's struct).
+    key = source_key(directory, name)
+    if key in _BUILT:
+        return _BUILT[key]
     NAME = name.upper()
     dm = _dims(hdr.read_text(), NAME)
     R = dm["real"]
@@ -90,25 +96,68 @@ void {name}_reset_adaptation({name}_t *s);
 uint32_t {name}_status(const {name}_t *s);
 void {name}_clear_status({name}_t *s, uint32_t bits);
 """)
-    modname = f"_ykv_{name}_{os.getpid()}_{next(_counter)}"
+    modname = f"_ykv_{name}_{key[:24]}" if key else f"_ykv_{name}_{os.getpid()}_{next(_counter)}"
     ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{name}.c")],
                    include_dirs=[str(directory)], extra_compile_args=CFLAGS,
                    extra_link_args=["-Wl,-Bsymbolic"])
-    mod = load_module(ffi, modname, f"'{directory / (name + '.c')}'")
+    mod = load_module(ffi, modname, f"'{directory / (name + '.c')}'", cached=key is not None)
+    if key is not None:
+        _BUILT[key] = (mod.ffi, mod.lib, dm)
     return mod.ffi, mod.lib, dm
 
 
-def load_module(ffi, modname, what):
+_BUILT = {}
+
+
+def source_key(directory, name, sources=None):
+    """A digest of what the compiler reads (the sources, ``name``.c by default, and every header
+    beside them) and of the flags; None where a source is missing (the compiler's own message
+    then says so)."""
+    import hashlib
+    # the compiler and flags distutils takes from the environment count as much as our own
+    env = [os.environ.get(v) for v in ("CC", "CFLAGS", "CPPFLAGS", "LDSHARED", "LDFLAGS")]
+    h = hashlib.sha256(repr((name, list(CFLAGS), env)).encode())
+    paths = [directory / f"{s}.c" for s in (sources or [name])]
+    if not all(p.exists() for p in paths):
+        return None
+    for path in paths + sorted(directory.glob("*.h")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+#: A folder where compiled modules are kept between processes, named by their sources' digest
+#: (the test suite sets it, so that its workers compile each regulator once); unset, every
+#: process compiles its own.
+BUILD_CACHE_VARIABLE = "YKGEN_BUILD_CACHE"
+
+
+def load_module(ffi, modname, what, cached=False):
     """Compile a cffi module set up with ``set_source`` and import it. The build directory goes
-    once the module is loaded: the mapped library outlives its file."""
+    once the module is loaded: the mapped library outlives its file. ``cached``: ``modname``
+    names the sources' digest, and the folder BUILD_CACHE_VARIABLE names (if set) keeps the
+    module for other processes."""
+    cache = os.environ.get(BUILD_CACHE_VARIABLE) if cached else None
+    kept = Path(cache) / f"{modname}.so" if cache else None
+    if kept is not None and kept.exists():
+        return _import(modname, kept)
     with tempfile.TemporaryDirectory(prefix="ykgen-verify-") as tmp:
         try:
             so = ffi.compile(tmpdir=tmp, verbose=False)
         except Exception as e:  # the compiler's message is in the exception
             raise YkgenError(f"compiling {what} failed: {e}") from None
-        spec = importlib.util.spec_from_file_location(modname, so)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
+        if kept is not None:
+            import shutil
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            part = kept.with_name(f"{kept.name}.{os.getpid()}.part")
+            shutil.copyfile(so, part)
+            os.replace(part, kept)   # whole or absent, for a process reading it meanwhile
+        return _import(modname, so)
+
+
+def _import(modname, so):
+    spec = importlib.util.spec_from_file_location(modname, so)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
     return mod
 
 

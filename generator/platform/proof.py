@@ -42,12 +42,20 @@ const {R} *{name}_theta(const {name}_t *s, int channel);
 void {name}_set_adaptation({name}_t *s, int mode);
 """)
     units = pd.unit_names()
-    modname = f"_ykp_{name}_{os.getpid()}_{next(_counter)}"
+    key = ver.source_key(directory, name, [name] + units)
+    if key in _BUILT:   # as verify.build: the same sources and flags, the same stateless library
+        return _BUILT[key]
+    modname = f"_ykp_{name}_{key[:24]}" if key else f"_ykp_{name}_{os.getpid()}_{next(_counter)}"
     ffi.set_source(modname, f'#include "{name}.h"',
                    sources=[str(directory / f"{s}.c") for s in [name] + units],
                    include_dirs=[str(directory)], extra_compile_args=ver.CFLAGS, extra_link_args=["-Wl,-Bsymbolic"])
-    mod = ver.load_module(ffi, modname, f"the platform '{directory / (name + '.c')}'")
+    mod = ver.load_module(ffi, modname, f"the platform '{directory / (name + '.c')}'", cached=key is not None)
+    if key is not None:
+        _BUILT[key] = (mod.ffi, mod.lib, R)
     return mod.ffi, mod.lib, R
+
+
+_BUILT = {}
 
 
 class CPlatform:
@@ -61,21 +69,27 @@ class CPlatform:
         getattr(lib, f"{name}_init")(self.s)
         self._u = ffi.new(f"{self.R}[{N_CHANNELS}]")
         self._y = ffi.new(f"{self.R}[{N_CHANNELS}]")
+        # views on the C arrays, made once: the state struct does not move while it lives
+        self._uv = np.frombuffer(ffi.buffer(self._u), self.t)
+        self._yv = np.frombuffer(ffi.buffer(self._y), self.t)
+        th = getattr(lib, f"{name}_theta")
+        size = np.dtype(self.t).itemsize * nq
+        self._thv = [np.frombuffer(ffi.buffer(th(self.s, j), size), self.t) for j in range(N_CHANNELS)]
+        self._output = getattr(lib, f"{name}_output")
+        self._update = getattr(lib, f"{name}_update")
 
     def output(self):
-        getattr(self.lib, f"{self.name}_output")(self.s, self._u)
-        return np.frombuffer(self.ffi.buffer(self._u), self.t).copy()
+        self._output(self.s, self._u)
+        return self._uv.copy()
 
     def update(self, y):
-        for i, v in enumerate(np.asarray(y, np.float64)):
-            self._y[i] = float(v)
-        getattr(self.lib, f"{self.name}_update")(self.s, self._y)
+        # float64 to the C type by assignment: the same rounding as cffi's per-element store
+        self._yv[:] = np.asarray(y, np.float64)
+        self._update(self.s, self._y)
 
     @property
     def theta(self):
-        th = getattr(self.lib, f"{self.name}_theta")
-        size = np.dtype(self.t).itemsize * self.nq
-        return np.stack([np.frombuffer(self.ffi.buffer(th(self.s, j), size), self.t) for j in range(N_CHANNELS)])
+        return np.stack(self._thv)
 
     @property
     def status(self):

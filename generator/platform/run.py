@@ -163,8 +163,8 @@ def run(pd, sc, precision=None, regulator=None, on_sample=None):
     held = 0.0
     for k in range(n):
         u = np.asarray(reg.output(), np.float64)
-        if lsb_d:
-            u = np.clip(np.round(u / lsb_d) * lsb_d, -dac_fs, dac_fs - lsb_d)
+        if lsb_d:  # np.clip's own overhead is most of a sample's cost on six values
+            u = np.minimum(np.maximum(np.rint(u / lsb_d) * lsb_d, -dac_fs), dac_fs - lsb_d)
         if fault is not None and k >= k_fault:
             if fault == "dead":
                 u[0] = 0.0
@@ -176,7 +176,7 @@ def run(pd, sc, precision=None, regulator=None, on_sample=None):
         a[:, k] = Ca @ x
         a_off[:, k] = Ca @ x_off
         if lsb_a:
-            y = np.clip(np.round(y / lsb_a) * lsb_a, -adc_fs, adc_fs - lsb_a)
+            y = np.minimum(np.maximum(np.rint(y / lsb_a) * lsb_a, -adc_fs), adc_fs - lsb_a)
         y0, faulty = sim._sensor_fault(sensor, k, float(y[0]), held, adc_fs)
         if not faulty:
             held = y0
