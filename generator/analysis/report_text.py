@@ -36,6 +36,7 @@ def design_summary(d):
     lines.append(f"LQG sensitivity: max {20 * np.log10(np.max(np.abs(S0))):.2f} dB, at "
                  f"{c.ref_frequency_hz:.1f} Hz {20 * np.log10(abs(youla.t_blocks(d.G, c, [c.ref_frequency_hz])[0][0])):.2f} dB")
     lines.append(f"with theta*: max {20 * np.log10(np.max(np.abs(S))):.2f} dB at {f[np.argmax(np.abs(S))]:.1f} Hz")
+    lines += adaptation_outlook(d)
     lines.append("central loop (Q = 0) on the plant with every modal frequency scaled: " + ", ".join(
         f"x{s:g} {'stable' if r < 1 else 'UNSTABLE'} (max |pole| {r:.6f})" for s, r in robust_central(d)))
     return "\n".join(lines)
@@ -50,3 +51,28 @@ def robust_central(d, scales=(0.9, 1.1)):
         A = youla.interconnection(perturbed(d.G, s), d.central)[0]
         out.append((s, float(np.max(np.abs(np.linalg.eigvals(A))))))
     return out
+
+
+#: adaptation_outlook warns of a design tone suppressed by less than this in steady state
+OUTLOOK_DB = 20.0
+
+
+def adaptation_outlook(d):
+    """Where the adaptation settles on the design tones (youla.adapted_theta) at the design's
+    tone amplitude and noise level: each tone's suppression, and a warning for a tone the
+    least-squares adaptation will leave because cancelling it amplifies more noise."""
+    sim, ad = d.config["simulation"], d.config["adaptation"]
+    sigma = sim["noise_std"] if ad["noise_std"] == "auto" else ad["noise_std"]
+    amp = sim["tone_amplitude"]
+    prior = ad["regularization"] if d.reg_period else 0.0
+    _, S = youla.adapted_theta(d.G, d.central, d.basis, d.Fz, d.tones_hz, amp, sigma, prior)
+    db = -20 * np.log10(np.maximum(S, 1e-300))
+    lines = [f"adaptation's steady state at the design tones (amplitude {amp:g}, noise {sigma:g}): "
+             + ", ".join(f"{t:g} Hz {x:.1f} dB" for t, x in zip(d.tones_hz, db))]
+    weak = [(t, x) for t, x in zip(d.tones_hz, db) if x < OUTLOOK_DB]
+    if weak:
+        lines.append("warning: " + ", ".join(f"{t:g} Hz ({x:.1f} dB)" for t, x in weak)
+                     + f" below {OUTLOOK_DB:g} dB: Q cannot be large there without amplifying more sensor noise"
+                     " than the tone; a pole pair at each tone (youla.kautz_frequency_hz = \"tones\"), a larger"
+                     " youla.n_q or less noise helps")
+    return lines

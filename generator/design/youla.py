@@ -227,6 +227,28 @@ def noise_prior(G, central, basis, Fz, n_freq=4096):
     return 0.5 * (R + R.T), -np.linalg.solve(R, r)
 
 
+def adapted_theta(G, central, basis, Fz, tones, amplitude, sigma, prior=0.0, n_freq=4096):
+    """Where the least-squares adaptation settles on tones of ``amplitude`` each at the sensor
+    with white sensor noise of standard deviation ``sigma``: the theta that minimizes the
+    residual's power, sum over tones of A^2 / 2 |S(f_t)|^2 plus (1 + prior) sigma^2 times the
+    mean of |S|^2 over frequency (``prior``: the noise prior's strength, docs/design.md). S is
+    affine in theta, so this is one linear solve. Unlike theta* (the tones cancelled whatever it
+    costs elsewhere), it weighs each tone against the noise that cancelling it amplifies.
+    Returns (theta, |S| at each tone)."""
+    f = np.asarray(tones, float)
+    T11, T12, T21, _ = t_blocks(G, central, f)
+    z = np.exp(2j * np.pi * f * G.dt)
+    V = (T12 * T21 * Fz.freqresp(f))[:, None] * basis.freqresp(z)
+    w = 0.5 * amplitude ** 2
+    H = w * (V.conj().T @ V).real
+    g = w * (V.conj().T @ T11).real
+    if sigma > 0:
+        R, theta_R = noise_prior(G, central, basis, Fz, n_freq)
+        H = H + (1.0 + prior) * sigma ** 2 * R
+        g = g - (1.0 + prior) * sigma ** 2 * (R @ theta_R)
+    theta = np.linalg.lstsq(H, -g, rcond=None)[0]
+    return theta, np.abs(T11 + V @ theta)
+
 
 def _block(num, den):
     """A low-order SISO filter (num, den in descending powers of z) as (A, B, C, D) arrays.
