@@ -169,6 +169,7 @@ SOURCES = {
                                 for a in ("--target", t)]),
     "design-hexapod": lambda: _cli(["design", "hexapod"], json_out=False),
     "central-weight-gipsa": lambda: _bench("bench_central_weight", []),
+    "basis-tolerance-gipsa": lambda: _bench("bench_basis_tolerance", []),
 }
 
 
