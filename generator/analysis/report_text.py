@@ -61,10 +61,10 @@ def adaptation_outlook(d):
     """Where the adaptation settles on the design tones (youla.adapted_theta) at the design's
     tone amplitude and noise level: each tone's suppression, and a warning for a tone the
     least-squares adaptation will leave because cancelling it amplifies more noise."""
-    sim, ad = d.config["simulation"], d.config["adaptation"]
-    sigma = sim["noise_std"] if ad["noise_std"] == "auto" else ad["noise_std"]
-    amp = sim["tone_amplitude"]
-    prior = ad["regularization"] if d.reg_period else 0.0
+    from ..design.assembly import design_noise_std
+    sigma = design_noise_std(d.config)
+    amp = d.config["simulation"]["tone_amplitude"]
+    prior = d.config["adaptation"]["regularization"] if d.reg_period else 0.0
     _, S = youla.adapted_theta(d.G, d.central, d.basis, d.Fz, d.tones_hz, amp, sigma, prior)
     db = -20 * np.log10(np.maximum(S, 1e-300))
     lines = [f"adaptation's steady state at the design tones (amplitude {amp:g}, noise {sigma:g}): "

@@ -194,7 +194,7 @@ def build(cfg, base=".", file=None, plant=None):
         ylim = cfg["simulation"]["adc_full_scale"]
     rows = targets = None
     period = 0
-    sigma = cfg["simulation"]["noise_std"] if a["noise_std"] == cfgmod.AUTO else a["noise_std"]
+    sigma = design_noise_std(cfg)
     vf = None
     if a["forgetting_min"] is not None:
         if a["forgetting_min"] > a["forgetting"]:
@@ -311,6 +311,13 @@ MIN_FREQUENCY_FRACTION = 1e-5
 #: cannot make Q large at the outer tones without amplifying the sensor noise between them (the
 #: random-plant family's single-pair shortfalls begin at x3.9, docs/plant.md).
 KAUTZ_AUTO_SPREAD = 3.5
+
+
+def design_noise_std(cfg):
+    """The measurement noise the adaptation's prior and bounds assume: adaptation.noise_std,
+    or simulation.noise_std where that is "auto"."""
+    a = cfg["adaptation"]
+    return cfg["simulation"]["noise_std"] if a["noise_std"] == cfgmod.AUTO else a["noise_std"]
 
 
 def kautz_per_tone(setting, tones):
