@@ -96,11 +96,7 @@ void {name}_reset_adaptation({name}_t *s);
 uint32_t {name}_status(const {name}_t *s);
 void {name}_clear_status({name}_t *s, uint32_t bits);
 """)
-    modname = f"_ykv_{name}_{key[:24]}" if key else f"_ykv_{name}_{os.getpid()}_{next(_counter)}"
-    ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{name}.c")],
-                   include_dirs=[str(directory)], extra_compile_args=CFLAGS,
-                   extra_link_args=["-Wl,-Bsymbolic"])
-    mod = load_module(ffi, modname, f"'{directory / (name + '.c')}'", cached=key is not None)
+    mod = compile_module(ffi, "_ykv", directory, name, [name], key, f"'{directory / (name + '.c')}'")
     if key is not None:
         _BUILT[key] = (mod.ffi, mod.lib, dm)
     return mod.ffi, mod.lib, dm
@@ -123,6 +119,16 @@ def source_key(directory, name, sources=None):
     for path in paths + sorted(directory.glob("*.h")):
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
+
+
+def compile_module(ffi, prefix, directory, name, sources, key, what):
+    """The cffi module of ``name``.h over ``sources`` (.c files in ``directory``), compiled with
+    CFLAGS and imported; named by ``key`` (source_key) where there is one, so that the build
+    cache can keep it."""
+    modname = f"{prefix}_{name}_{key[:24]}" if key else f"{prefix}_{name}_{os.getpid()}_{next(_counter)}"
+    ffi.set_source(modname, f'#include "{name}.h"', sources=[str(directory / f"{s}.c") for s in sources],
+                   include_dirs=[str(directory)], extra_compile_args=CFLAGS, extra_link_args=["-Wl,-Bsymbolic"])
+    return load_module(ffi, modname, what, cached=key is not None)
 
 
 #: A folder where compiled modules are kept between processes, named by their sources' digest

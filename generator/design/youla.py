@@ -95,6 +95,8 @@ class Basis:
             allpass = (zi - a) / (1 - a * zi)
             return first[:, None] * allpass[:, None] ** q[None, :]
         if self.kind == "kautz" and np.ndim(self.kautz_b) == 0:
+            # one pair for all sections: the all-pass to a power, not the per-section product
+            # below, so that theta* and the bounds built on it keep their last bits
             b, c = self.kautz_b, self.kautz_c
             den = z * z + b * (c - 1) * z - c
             ap = (-c * z * z + b * (c - 1) * z + 1) / den
@@ -212,19 +214,31 @@ def sensitivity(G, central, basis, Fz, theta, f_hz):
     return T11 + T12 * Q * T21
 
 
+def _through_loop(G, central, basis, Fz, f):
+    """T11 and V = T12 T21 F beta (the basis responses through the loop) at the frequencies f:
+    S(theta) = T11 + V theta."""
+    T11, T12, T21, _ = t_blocks(G, central, f)
+    z = np.exp(2j * np.pi * f * G.dt)
+    return T11, (T12 * T21 * Fz.freqresp(f))[:, None] * basis.freqresp(z)
+
+
+def _noise_information(G, central, basis, Fz, n_freq):
+    """R = mean over w of Re(V^H V) and r = mean of Re(V^H T11), on the midpoints of (0, Nyquist)."""
+    f = (np.arange(n_freq) + 0.5) * (0.5 / G.dt) / n_freq
+    T11, V = _through_loop(G, central, basis, Fz, f)
+    R = (V.conj().T @ V).real / n_freq
+    r = (V.conj().T @ T11).real / n_freq
+    return 0.5 * (R + R.T), r
+
+
 def noise_prior(G, central, basis, Fz, n_freq=4096):
     """The design model's knowledge of white measurement noise, for the regularizer
     (docs/design.md, "Regularization"). With V(w) = T12 T21 F beta the basis responses through
     the loop, white noise of unit variance at the measurement adds the information
     R = mean over w of Re(V^H V) per sample, and pulls theta towards theta_R = -R^-1 r,
     r = mean of Re(V^H T11): the theta that amplifies such noise least. Returns (R, theta_R)."""
-    f = (np.arange(n_freq) + 0.5) * (0.5 / G.dt) / n_freq   # midpoints of (0, Nyquist)
-    T11, T12, T21, _ = t_blocks(G, central, f)
-    z = np.exp(2j * np.pi * f * G.dt)
-    V = (T12 * T21 * Fz.freqresp(f))[:, None] * basis.freqresp(z)
-    R = (V.conj().T @ V).real / n_freq
-    r = (V.conj().T @ T11).real / n_freq
-    return 0.5 * (R + R.T), -np.linalg.solve(R, r)
+    R, r = _noise_information(G, central, basis, Fz, n_freq)
+    return R, -np.linalg.solve(R, r)
 
 
 def adapted_theta(G, central, basis, Fz, tones, amplitude, sigma, prior=0.0, n_freq=4096):
@@ -235,17 +249,14 @@ def adapted_theta(G, central, basis, Fz, tones, amplitude, sigma, prior=0.0, n_f
     affine in theta, so this is one linear solve. Unlike theta* (the tones cancelled whatever it
     costs elsewhere), it weighs each tone against the noise that cancelling it amplifies.
     Returns (theta, |S| at each tone)."""
-    f = np.asarray(tones, float)
-    T11, T12, T21, _ = t_blocks(G, central, f)
-    z = np.exp(2j * np.pi * f * G.dt)
-    V = (T12 * T21 * Fz.freqresp(f))[:, None] * basis.freqresp(z)
+    T11, V = _through_loop(G, central, basis, Fz, np.asarray(tones, float))
     w = 0.5 * amplitude ** 2
     H = w * (V.conj().T @ V).real
     g = w * (V.conj().T @ T11).real
     if sigma > 0:
-        R, theta_R = noise_prior(G, central, basis, Fz, n_freq)
+        R, r = _noise_information(G, central, basis, Fz, n_freq)
         H = H + (1.0 + prior) * sigma ** 2 * R
-        g = g - (1.0 + prior) * sigma ** 2 * (R @ theta_R)
+        g = g + (1.0 + prior) * sigma ** 2 * r
     theta = np.linalg.lstsq(H, -g, rcond=None)[0]
     return theta, np.abs(T11 + V @ theta)
 

@@ -3,8 +3,6 @@
 cffi, in lockstep with the reference's PlatformRegulator: the six commands and each channel's
 theta and status compared as bits every sample, on the coupled platform's scenarios and on
 random measurement sequences."""
-import itertools
-import os
 import tempfile
 from pathlib import Path
 
@@ -17,8 +15,6 @@ from ..codegen.reference import DTYPES
 from . import codegen
 from . import run as prun
 from .multi import N_CHANNELS
-
-_counter = itertools.count()
 
 
 def build(directory, pd):
@@ -45,11 +41,8 @@ void {name}_set_adaptation({name}_t *s, int mode);
     key = ver.source_key(directory, name, [name] + units)
     if key in _BUILT:   # as verify.build: the same sources and flags, the same stateless library
         return _BUILT[key]
-    modname = f"_ykp_{name}_{key[:24]}" if key else f"_ykp_{name}_{os.getpid()}_{next(_counter)}"
-    ffi.set_source(modname, f'#include "{name}.h"',
-                   sources=[str(directory / f"{s}.c") for s in [name] + units],
-                   include_dirs=[str(directory)], extra_compile_args=ver.CFLAGS, extra_link_args=["-Wl,-Bsymbolic"])
-    mod = ver.load_module(ffi, modname, f"the platform '{directory / (name + '.c')}'", cached=key is not None)
+    mod = ver.compile_module(ffi, "_ykp", directory, name, [name] + units, key,
+                             f"the platform '{directory / (name + '.c')}'")
     if key is not None:
         _BUILT[key] = (mod.ffi, mod.lib, R)
     return mod.ffi, mod.lib, R
