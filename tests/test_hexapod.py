@@ -174,9 +174,14 @@ def test_a_coupling_that_breaks_the_struts_own_designs_is_caught_at_design_time(
     first_check = min(r["coupling_scale"] for r in sweep if not r["check_stable"])
     assert first_check < min(r["coupling_scale"] for r in failed)
     assert [r for r in sweep if r["coupling_scale"] == 2.0][0]["min_strut_suppression_db"] < 0
-    # frozen at the theta each run reached: stable exactly where the run held
+    # frozen at the theta each run reached: stable where the run held, unstable where it failed
+    # with the adaptation still on (a run that ends in the supervisor's fallback reached
+    # theta = 0, the central loop)
     for r in sweep:
-        assert (r["reached_theta_radius"] < 1) == (r not in failed), r
+        if r not in failed:
+            assert r["reached_theta_radius"] < 1, r
+        elif not r["status"] & 0x20:
+            assert r["reached_theta_radius"] >= 1, r
     # the same, at design time alone: the modal design of that platform holds
     assert not multi.check(multi.build(platform_cfg(coupling_scale=2.0, design_on="each")))[1]
     assert multi.check(multi.build(platform_cfg(coupling_scale=2.0)))[1]

@@ -10,6 +10,7 @@ import pytest
 from ykgen.design import assembly as D, youla
 from ykgen.analysis import simulate as S
 from ykgen.design.assembly import coefficients
+from ykgen.design.plant import perturbed
 from ykgen.codegen.reference import STATUS_SV_FALLBACK, STATUS_SV_HOLD, STATUS_SV_ROLLBACK, SV_ARMED, Regulator
 from ykgen.codegen.verify import compiled
 
@@ -65,7 +66,7 @@ def test_the_supervised_loop_comes_back_to_the_central_loop_within_1_s(diverging
     assert _rms_db(e_off, 10 * fs, 12 * fs) > _rms_db(e_cen, 10 * fs, 12 * fs) + 20
     reg = runs["supervised"][1]
     # the supervisor acted, and the status word says which steps
-    assert reg.n_supervisor >= 1 and reg.status & STATUS_SV_HOLD
+    assert reg.n_supervisor >= 1
     steps = reg.status & (STATUS_SV_HOLD | STATUS_SV_ROLLBACK | STATUS_SV_FALLBACK)
     assert steps, hex(reg.status)
     # from the first 50 ms window more than 3 dB above the central loop's, within 1 s every
@@ -129,63 +130,122 @@ def test_the_bounds_follow_the_plant():
     assert c["floor"] == pytest.approx(100 * a["floor"], rel=1e-9)
 
 
+def _quiet(reg, windows, W, rng, level=0.002):
+    """Sensor noise alone for ``windows`` windows: every window good. Returns the supervisor's
+    level at each window's first sample (where the last window's verdict has been acted on)."""
+    out = []
+    for k in range(windows * W):
+        reg.update(level * rng.standard_normal())
+        if k % W == 0:
+            out.append(reg.sv_level)
+    return out
+
+
+def _rail(reg, windows, W, ylim, rng):
+    """A loop stuck at the ADC's rail: finite measurements beyond the limit, one valid sample in
+    five. Returns the level and theta at each window's first sample."""
+    levels, thetas = [], []
+    for k in range(windows * W):
+        reg.update(0.002 * rng.standard_normal() if k % 5 == 4 else 2.0 * ylim)
+        if k % W == 0:
+            levels.append(reg.sv_level)
+            thetas.append(reg.theta.copy())
+    return levels, thetas
+
+
 def test_each_step_in_order_and_the_rearm():
-    """Bad windows step hold -> rollback -> fallback (theta = 0), one a window; good windows
-    re-arm after the dwell, a fallback restarts the adaptation, and the next fallback in a
-    row waits twice as long."""
+    """After the start's probation, bad windows step hold -> rollback -> fallback (theta = 0),
+    one a window; good windows re-arm after the dwell; the re-arm restarts theta from theta0,
+    keeps P, doubles the next wait and puts the loop on probation, held to the last fallback
+    window's power."""
     d = D.load_design("strut", ON)
     c = coefficients(d)
     sv = c["supervisor"]
+    W, dwell = sv["window"], sv["dwell_windows"]
     reg = Regulator(c)
-    W = sv["window"]
     rng = np.random.default_rng(3)
-    # a residual whose power grows by 3.5 dB a window, in open loop: every window from the
-    # third on is a growing one
-    levels, thetas = [], []
-    for k in range(10 * W):
-        reg.update(0.01 * 1.5 ** (k // W) * rng.standard_normal())
-        if k % W == 0:   # each window's verdict is acted on at the next window's first sample
-            levels.append(reg.sv_level)
-            thetas.append(reg.theta.copy())
+    assert reg.sv_probe == dwell
+    _quiet(reg, dwell + 2, W, rng)
+    assert reg.sv_probe == 0 and reg.n_supervisor == 0
+    levels, thetas = _rail(reg, 6, W, float(c["y_max"]), rng)
     first = levels.index(1)
-    assert first >= sv["growth_windows"] - 1, levels
     assert levels[first:first + 3] == [1, 2, 3], levels
     assert not np.any(thetas[first + 2]), "the fallback sets theta to 0"
     assert reg.status & 0x38 == 0x38 and reg.n_supervisor == 3
     # the fallback holds while the loop stays bad
     assert levels[first + 2:] == [3] * len(levels[first + 2:])
-    # sensor noise alone: every window good; the re-arm comes after dwell_windows of them
-    quiet, at_end = [], []
-    for k in range((sv["dwell_windows"] + 2) * W):
-        reg.update(0.002 * rng.standard_normal())
+    # factors the adaptation would have learnt (the fallback holds them): the re-arm keeps them
+    reg.D = [reg.t(reg.p0 / (2 + i)) for i in range(len(reg.D))]
+    D_before = list(reg.D)
+    ys, rearm = [], None
+    for k in range((dwell + 4) * W):
+        ys.append(np.float32(0.002 * rng.standard_normal()))
+        reg.update(ys[-1])
+        if reg.sv_level == 0:
+            rearm = k
+            break
+    # the rest of the last rail window and the next are neutral (after rejected measurements),
+    # then a dwell of good windows; the re-arm acts at the first sample of the next window
+    assert reg.sv_n == 1 and (dwell + 1) * W <= rearm < (dwell + 2) * W, (rearm, reg.sv_n)
+    assert np.array_equal(reg.theta, reg.theta0) and list(reg.D) == D_before != [reg.p0] * len(D_before)
+    assert reg.sv_dwell == 2 * dwell and reg.sv_probe == 4 * reg.sv_dwell
+    # the reference is the running average of the fallback's windows (the central loop alone),
+    # carried on from its value when the fallback began
+    assert reg.sv_ref == reg.sv_avg > 0
+    assert reg.sv_avg == pytest.approx(W * 0.002 ** 2, rel=0.3)
+
+
+def test_a_growing_residual_and_probation_fall_back_at_once():
+    """A residual whose power grows by 6 dB a window is a loop going unstable: the fallback,
+    in one step. On probation (the start's) a residual held above the reference measured for
+    it by more than growth_db is too, and one at its level is not."""
+    d = D.load_design("strut", ON)
+    c = coefficients(d)
+    sv = c["supervisor"]
+    W = sv["window"]
+    rng = np.random.default_rng(5)
+    reg = Regulator(c)
+    _quiet(reg, sv["dwell_windows"] + 2, W, rng)
+    levels = []
+    for k in range(8 * W):
+        reg.update(0.01 * 2.0 ** (k // W) * rng.standard_normal())
         if k % W == 0:
-            quiet.append(reg.sv_level)
-            at_end.append((reg.theta.copy(), list(reg.D)))
-    assert quiet == [3] * sv["dwell_windows"] + [0] * 2, quiet
-    # the re-arm after a fallback restarted the adaptation (theta0, P(0)) and doubled the wait
-    theta, Dg = at_end[sv["dwell_windows"]]
-    assert np.array_equal(theta, reg.theta0) and all(x == reg.p0 for x in Dg)
-    assert reg.sv_dwell == 2 * sv["dwell_windows"]
+            levels.append(reg.sv_level)
+    first = levels.index(3)
+    assert set(levels[:first]) == {0} and first >= sv["growth_windows"], levels
+    assert reg.n_supervisor == 1 and reg.status & 0x38 == STATUS_SV_FALLBACK
+    # the start's probation: the running average over its first avg_windows windows is the
+    # reference; a residual that then stays 4 dB above it falls back, one at its level does not
+    n = sv["avg_windows"]
+    for gain, steps in ((1.0, 0), (1.6, 1)):
+        reg = Regulator(c)
+        # in open loop the adaptation would chase what it cannot reach: frozen, theta stays 0
+        # and only the residual's power counts
+        reg.adapt = False
+        for k in range((n + 8) * W):
+            reg.update((0.02 if k < n * W else 0.02 * gain) * rng.standard_normal())
+        assert reg.n_supervisor == steps, (gain, reg.n_supervisor)
+        assert reg.sv_ref == pytest.approx(W * 0.02 ** 2, rel=0.3)
+        if steps:
+            assert reg.sv_level == 3 and reg.status & 0x38 == STATUS_SV_FALLBACK
 
 
 def test_a_loop_at_the_rail_steps_and_nan_alone_does_not():
     """Finite measurements beyond the limit, as a loop stuck at the ADC's rail gives them (one
     valid sample in five): a window's worth of them is a bad window, so the supervisor steps
-    hold -> rollback -> fallback. Non-finite ones (a sensor dropout) stay neutral: no step."""
+    (on the start's probation straight to the fallback). Non-finite ones (a sensor dropout) stay
+    neutral: no step."""
     d = D.load_design("strut", ON)
     c = coefficients(d)
     W, ylim = c["supervisor"]["window"], float(c["y_max"])
     rng = np.random.default_rng(4)
-
-    def run(bad_value):
-        reg = Regulator(c)
-        for k in range(5 * W):
-            reg.update(0.002 * rng.standard_normal() if k % 5 == 4 else bad_value)
-        return reg
-    rail = run(2.0 * ylim)
-    assert rail.sv_level == 3 and rail.n_supervisor == 3 and rail.status & 0x38 == 0x38
+    rail = Regulator(c)
+    _rail(rail, 5, W, ylim, rng)
+    assert rail.sv_level == 3 and rail.n_supervisor == 1 and rail.status & 0x38 == STATUS_SV_FALLBACK
     assert not np.any(rail.theta)
-    dropout = run(float("nan"))
+    dropout = Regulator(c)
+    for k in range(5 * W):
+        dropout.update(0.002 * rng.standard_normal() if k % 5 == 4 else float("nan"))
     assert dropout.sv_level == 0 and dropout.n_supervisor == 0
 
 
@@ -241,3 +301,26 @@ def test_closed_loop_without_a_supervisor_is_a_clear_error(tmp_path, capsys):
     assert main(["robustness", str(f), "--engine", "c", "--closed-loop"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "enabled = false" in err[0] and "Traceback" not in err[0]
+
+
+def test_gipsa_supervised_on_plants_the_model_misses(figure_source):
+    """GIPSA's modes moved x0.95 to x1.05, dampings x0.5 and x2 (benchmarks/bench_mismatch.py):
+    no step on the model itself; with the supervisor no run diverges (each ends, over its last
+    second, within 1 dB of the central loop alone); where the unsupervised loop does worse
+    than the central loop by more than 10 dB, the supervised one does better than it by at
+    least 6 dB; and the central loop alone, the last step, is stable on every plant tried."""
+    doc = figure_source("mismatch-gipsa")[1]
+    rows = doc["rows"]
+    assert {(r["mismatch"], r["value"]) for r in rows} >= {("frequency", 0.95), ("frequency", 1.05),
+                                                          ("damping", 0.5), ("damping", 2.0)}
+    assert doc["supervisor_steps_nominal"] == 0
+    for r in rows:
+        assert r["last_second_over_central_db"] < 1.0, r
+        if r["unsupervised_worst_window_over_central_db"] > 10.0:
+            assert (r["worst_window_over_central_db"]
+                    < r["unsupervised_worst_window_over_central_db"] - 6.0), r
+    assert any(r["unsupervised_worst_window_over_central_db"] > 10.0 for r in rows)
+    d = _design("gipsa")
+    for fs, ds in ((0.95, 1.0), (1.05, 1.0), (1.0, 0.5), (1.0, 2.0)):
+        A, _, _, _ = youla.interconnection(perturbed(d.G, fs, ds), d.central)
+        assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0, (fs, ds)

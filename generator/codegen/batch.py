@@ -390,9 +390,9 @@ class BatchRegulator:
             "yq": np.array([self.yq[i]], t),
             "vf_s": np.array([self.vf_s[i]], t),
             # no supervisor here: its fields stay as a Regulator without one keeps them
-            "sv_sums": np.zeros(3, t), "theta_snap": np.zeros(3 * self.n_q, t),
+            "sv_sums": np.zeros(5, t), "theta_snap": np.zeros(3 * self.n_q, t),
             "status": np.array([self.status[i], self.n_invalid[i], self.n_saturated[i], self.n_resets[i],
-                                self.hold[i], self.phase[i]] + [0] * 12, np.uint32),
+                                self.hold[i], self.phase[i]] + [0] * 13, np.uint32),
         }
 
     # ---- the step --------------------------------------------------------------------------

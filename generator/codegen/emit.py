@@ -21,7 +21,7 @@ from .. import __version__
 from ..design.assembly import coefficients, linear_matrix
 from ..errors import YkgenError
 from ..outputs import staged_dir
-from .reference import DTYPES
+from .reference import DTYPES, SV_PROBATION_DWELLS
 
 RUNTIME_FILES = ("ykrt.h",)
 
@@ -223,9 +223,10 @@ def render(design, precision=None):
     vf_s0 = literal(vf["s0"] if vf else 0.0, precision)
     sv = c.get("supervisor")
     if sv:
-        consts += [{"name": k, "value": literal(sv[k], precision)} for k in ("kappa", "floor", "growth", "theta_watch")]
+        consts += [{"name": k, "value": literal(sv[k], precision)} for k in ("kappa", "floor", "growth", "theta_watch", "avg")]
         consts += [{"name": "sv_" + k, "value": f"{int(sv[k])}u"} for k in
-                   ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows")]
+                   ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows", "avg_windows")]
+        consts.append({"name": "sv_probation_dwells", "value": f"{SV_PROBATION_DWELLS}u"})
     reg_period = int(c.get("reg_period", 0))
     if reg_period:
         arrays.append(_arr("reg_rows", c["reg_rows"], precision))
@@ -285,10 +286,10 @@ def memory(ctx, arrays, consts):
     its 32-bit integer fields) and the coefficient data."""
     size = 8 if ctx["real"] == "double" else 4
     nq = ctx["nq"]
-    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 8)
-    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's twelve
-    # (and q31's clip counter)
-    ints = (22 if ctx["q31"] else 21) * 4
+    reals = (ctx["N"] + 2 * ctx["NT"] + ctx["NF"] + 2 * ctx["NBANK_decl"] + 6 * nq + ctx["NU_decl"] + 10)
+    # head_r, head_v, status, adapt, the three counters, hold, phase, and the supervisor's
+    # thirteen (and q31's clip counter)
+    ints = (23 if ctx["q31"] else 22) * 4
     pad = (-ints) % size
     # q31's constants are macros, folded into the code
     n_real_consts = 0 if ctx["q31"] else len([c for c in consts if c["name"] != "holdoff"

@@ -7,6 +7,7 @@ import numpy as np
 
 from .. import __version__
 from . import fixed
+from .reference import SV_PROBATION_DWELLS
 
 
 def _body(values):
@@ -90,12 +91,13 @@ def context(design, P, NAME, name):
         ints.update(il_min=P["IL_MIN"], vf_a=P["VF_A"], vf_g=P["VF_G"], vf_smax=P["VF_SMAX"])
     if P["sv"]:
         ints.update(kappa=P["KAPPA"], growth=P["GROWTH"], f_kappa=P["F_kappa"], floor=P["FLOOR"],
-                    theta_watch=P["THETA_WATCH"])
+                    theta_watch=P["THETA_WATCH"], avg=P["SV_AVG"])
     consts += [{"name": k, "value": str(int(v))} for k, v in ints.items()]
     consts.append({"name": "holdoff", "value": f"{P['holdoff']}u"})
     if P["sv"]:
         consts += [{"name": "sv_" + k, "value": f"{P['sv_' + k]}u"} for k in
-                   ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows")]
+                   ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows", "avg_windows")]
+        consts.append({"name": "sv_probation_dwells", "value": f"{SV_PROBATION_DWELLS}u"})
     q = {"F_y": F["y"], "F_u": F["u"], "F_theta": F["theta"]}
     ud = [("U", F["U"]), ("PHI", F["phi"]), ("F", F["f"]), ("D", F["D"]), ("G", F["g"]), ("BETA", F["beta"])]
     return dict(arrays=arrays, consts=consts, linear=linear, q=q, q31=True, fa=P["FA"], fk=P["FK"], ud_formats=ud,

@@ -547,9 +547,10 @@ def _words(design, c0, cs, F, bound, origin, sim, scenarios, division):
         P["F_kappa"] = qfmt(max(sv["kappa"], sv["growth"]))
         P["KAPPA"] = one(sv["kappa"], P["F_kappa"], "the supervisor's ratio")
         P["GROWTH"] = one(sv["growth"], P["F_kappa"], "the supervisor's growth")
+        P["SV_AVG"] = one(sv["avg"], P["F_kappa"], "the supervisor's running-average weight")
         P["FLOOR"] = one(min(sv["floor"], WMAX / 2.0 ** F["sv_sy"]), F["sv_sy"], "the supervisor's floor")
         P["THETA_WATCH"] = one(min(sv["theta_watch"], th_lim), F["theta"], "the supervisor's theta bound")
-        for k in ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows"):
+        for k in ("window", "growth_windows", "ratio_windows", "dwell_windows", "dwell_max_windows", "avg_windows"):
             P["sv_" + k] = int(sv[k])
     # U's words stay within the guard of the sums they enter
     P["U_LIM"] = (1 << (31 - guard(nq + 1))) - 1
@@ -824,6 +825,9 @@ class QRegulator:
         self.sv_dwell_max = P.get("sv_dwell_max_windows", 0)
         self.sv_ratio_windows = P.get("sv_ratio_windows", 0)
         self.sv_grow_windows = P.get("sv_growth_windows", 0)
+        self.sv_avg_windows = P.get("sv_avg_windows", 0)
+        self.sv_avg = self.sv_ref = 0
+        self.sv_probe = self.sv_dwell
         self.n_supervisor = 0
         self.eps = 0
         self._prepare()
@@ -874,7 +878,13 @@ class QRegulator:
 
     def _supervise(self):
         P = self.P
-        over = self.sv_sy > rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
+        sy = self.sv_sy
+        if self.sv_skip == 0:
+            # between the last average and this window's power: no saturation
+            self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + rnd(P["SV_AVG"] * (sy - self.sv_avg), P["F_kappa"])
+        over = sy > rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
+        over = over or (self.sv_probe > 0 and self.sv_ref > 0 and self.sv_avg > rnd(P["GROWTH"] * self.sv_ref, P["F_kappa"])
+                        and sy > P["FLOOR"])
         grew = self.sv_sy > rnd(P["GROWTH"] * self.sv_prev, P["F_kappa"]) and self.sv_sy > P["FLOOR"]
         supervisor_window_end(self, over, grew, 0)
 
@@ -886,6 +896,9 @@ class QRegulator:
 
     def _theta_zero(self):
         self.th = np.zeros(self.n_q, np.int64)
+
+    def _theta_restart(self):
+        self.th = self.P["theta0"].astype(np.int64).copy()
 
     def _ud(self, phi, il):
         """Bierman's U-D update on words (the float order of design/rls.py, with the D update
@@ -1019,7 +1032,7 @@ class QRegulator:
             "psi": i32(self.bank_r["psi"]),
             "p_r": i32([self.bank_r.get("p", 0)]), "r": i32([self.r]), "yq": i32([self.yq]),
             "vf_s": i32([self.vf_s]),
-            "sv_sums": i32([self.sv_sy, self.sv_s0, self.sv_prev]),
+            "sv_sums": i32([self.sv_sy, self.sv_s0, self.sv_prev, self.sv_avg, self.sv_ref]),
             "theta_snap": i32(self.theta_snap.ravel()),
             "status": self.status_fields(),
         }
@@ -1040,7 +1053,7 @@ class QRegulator:
         return np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                          self.phase, self.sv_level, self.sv_n, self.sv_grow,
                          self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over,
-                         self.sv_skip, self.sv_pending, self.sv_rail, self.n_qsat], np.uint32)
+                         self.sv_skip, self.sv_pending, self.sv_rail, self.sv_probe, self.n_qsat], np.uint32)
 
 
 def word_of(y, F):

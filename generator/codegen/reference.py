@@ -30,8 +30,9 @@ STATUS_SV_ROLLBACK = 0x10
 STATUS_SV_FALLBACK = 0x20
 #: the supervisor's levels: armed, adaptation held, theta rolled back, theta = 0
 SV_ARMED, SV_HOLD, SV_ROLLBACK, SV_FALLBACK = 0, 1, 2, 3
-#: a window's verdict, until the step it calls for: none pending, good, bad, neutral
-SV_NONE, SV_GOOD, SV_BAD, SV_NEUTRAL = 0, 1, 2, 3
+#: a window's verdict, until the step it calls for: none pending, good, bad, neutral, and
+#: diverging (the residual grew window after window: bad, and the step is the fallback)
+SV_NONE, SV_GOOD, SV_BAD, SV_NEUTRAL, SV_DIVERGING = 0, 1, 2, 3, 4
 
 
 def seq_dot(a, x):
@@ -66,13 +67,13 @@ def _rows_dot(M, x):
 
 
 def supervisor_window_end(reg, over, grew, zero):
-    """A window's verdict, once its two tests are known (``over``: the residual above the bound
-    over the central loop's; ``grew``: its power grew), for the float and the q31 references
-    alike; ``zero`` is 0 in the working type."""
+    """A window's verdict, once its two tests are known (``over``: the residual above one of its
+    bounds; ``grew``: its power grew), for the float and the q31 references alike; ``zero`` is 0
+    in the working type."""
     reg.sv_over = reg.sv_over + 1 if over else 0
     bad = reg.sv_over >= reg.sv_ratio_windows
     reg.sv_grow = reg.sv_grow + 1 if grew else 0
-    bad = bad or reg.sv_grow >= reg.sv_grow_windows
+    diverging = reg.sv_grow >= reg.sv_grow_windows
     neutral = reg.sv_skip > 0
     if neutral:
         # a window with a rejected measurement, or the one after it: the command was 0 and
@@ -80,7 +81,11 @@ def supervisor_window_end(reg, over, grew, zero):
         # bound counts, and the window counts neither as bad nor as good
         reg.sv_skip -= 1
         reg.sv_over = reg.sv_grow = 0
-        bad = False
+        bad = diverging = False
+    elif reg.sv_probe > 0 and reg.sv_ref == zero and reg.sv_timer + 1 >= reg.sv_avg_windows:
+        # on probation with no reference yet (after a reset): once the running average spans
+        # its windows, it is the reference the next ones are held to
+        reg.sv_ref = reg.sv_avg
     # theta far beyond any theta* of the design's tones (NaN too): the adaptation is running away
     bad = bad or reg.sv_flag != 0
     reg.sv_flag = 0
@@ -90,7 +95,7 @@ def supervisor_window_end(reg, over, grew, zero):
     reg.sv_n = 0
     # the verdict is acted on at the next window's first valid sample: the work of a window's
     # end is split over two samples, which halves its worst sample's cost
-    reg.sv_pending = SV_BAD if bad else (SV_NEUTRAL if neutral else SV_GOOD)
+    reg.sv_pending = (SV_DIVERGING if diverging else SV_BAD if bad else SV_NEUTRAL if neutral else SV_GOOD)
 
 
 def supervisor_rail_window(reg, zero):
@@ -103,16 +108,27 @@ def supervisor_rail_window(reg, zero):
     reg.sv_pending = SV_BAD
 
 
+#: after a re-arm from the fallback, the probation lasts this many dwells of good windows
+SV_PROBATION_DWELLS = 4
+
+
 def supervisor_step(reg):
     """The supervisor's step on the last window's verdict (docs/robustness.md), for the float
-    and the q31 references alike: the control flow is the same, and only theta's rollback and
-    zeroing (``reg._theta_rollback()``, ``reg._theta_zero()``) depend on the working type."""
+    and the q31 references alike: the control flow is the same, and only theta's rollback,
+    zeroing and restart (``reg._theta_rollback()``, ``reg._theta_zero()``,
+    ``reg._theta_restart()``) depend on the working type."""
     verdict, reg.sv_pending = reg.sv_pending, SV_NONE
-    if verdict == SV_BAD:
+    if verdict == SV_BAD or verdict == SV_DIVERGING:
         reg.sv_timer = 0
         if reg.sv_level < SV_FALLBACK:
-            reg.sv_level += 1
             reg.n_supervisor = (reg.n_supervisor + 1) & 0xFFFFFFFF
+            # a growing residual is a loop going unstable, and on probation the loop did worse
+            # than the reference it was measured against: neither waits for hold and rollback
+            if verdict == SV_DIVERGING or reg.sv_probe > 0:
+                reg.sv_level = SV_FALLBACK
+            else:
+                reg.sv_level += 1
+            reg.sv_probe = 0
             if reg.sv_level == SV_HOLD:
                 reg.status |= STATUS_SV_HOLD
             elif reg.sv_level == SV_ROLLBACK:
@@ -131,11 +147,20 @@ def supervisor_step(reg):
         reg.sv_slot = (reg.sv_slot + 1) % 3
         if reg.sv_timer >= 4 * reg.sv_dwell:
             reg.sv_dwell = reg.sv_dwell_base
+        if reg.sv_probe > 0:
+            reg.sv_probe -= 1
     elif reg.sv_timer >= reg.sv_dwell:
         if reg.sv_level == SV_FALLBACK:
-            reg.reset_adaptation()
+            # theta restarts from theta0 and P keeps what the adaptation learnt: a restart from
+            # P(0) fits single samples, and on a plant the model misses those first steps are
+            # what carries the loop away again
+            reg._theta_restart()
             # each fallback in a row waits twice as long before the next try
             reg.sv_dwell = min(2 * reg.sv_dwell, reg.sv_dwell_max)
+            # the running average is the central loop alone's, measured: the re-armed loop is
+            # held to it for its probation
+            reg.sv_ref = reg.sv_avg
+            reg.sv_probe = SV_PROBATION_DWELLS * reg.sv_dwell
         reg.sv_level = SV_ARMED
         reg.sv_timer = 0
 
@@ -302,6 +327,8 @@ class Regulator:
             self.sv_ratio_windows = int(sv["ratio_windows"])
             self.sv_dwell_base = int(sv["dwell_windows"])
             self.sv_dwell_max = int(sv["dwell_max_windows"])
+            self.sv_a = t(sv["avg"])
+            self.sv_avg_windows = int(sv["avg_windows"])
         self.adapt = True
         self.reset_state()
 
@@ -335,6 +362,10 @@ class Regulator:
         self.sv_rail = 0
         self.sv_level = self.sv_n = self.sv_grow = self.sv_timer = 0
         self.sv_dwell = self.sv_dwell_base if self.sv else 0
+        # a probation of one dwell from the start, against the running average once it spans
+        # its windows (sv_ref 0: not measured yet)
+        self.sv_avg = self.sv_ref = t(0.0)
+        self.sv_probe = self.sv_dwell
         self.n_supervisor = 0
         self._prepare()
 
@@ -383,7 +414,15 @@ class Regulator:
         """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
         # the residual above the central loop's, for ratio_windows windows in a row: one window
         # is what an abrupt end of the disturbance costs while Q's output dies away; or grown
-        over = self.sv_sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        sy = self.sv_sy
+        if self.sv_skip == 0:
+            # the running average of the windows' power: tones that beat, or are slower than a
+            # window, make single windows swing by several dB
+            self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + self.sv_a * (sy - self.sv_avg)
+        over = sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+        # on probation: the average more than growth_db above the reference measured for it
+        over = over or (self.sv_probe > 0 and self.sv_ref > 0 and self.sv_avg > self.sv_growth * self.sv_ref
+                        and sy > self.sv_floor)
         grew = self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor
         supervisor_window_end(self, over, grew, self.t(0.0))
 
@@ -399,6 +438,9 @@ class Regulator:
 
     def _theta_zero(self):
         self.theta = np.zeros(self.n_q, self.t)
+
+    def _theta_restart(self):
+        self.theta = self.theta0.copy()
 
     def update(self, y):
         y = self.t(y)
@@ -506,7 +548,7 @@ class Regulator:
             "psi": self.bank_r.psi.copy(),
             "p_r": np.array([self.bank_r.p if self.bank_r.kind == "laguerre" else 0.0], t), "r": np.array([self.r], t), "yq": np.array([self.yq], t),
             "vf_s": np.array([self.vf_s], t),
-            "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev], t),
+            "sv_sums": np.array([self.sv_sy, self.sv_s0, self.sv_prev, self.sv_avg, self.sv_ref], t),
             "theta_snap": self.theta_snap.ravel().copy(),
             "status": self.status_fields(),
         }
@@ -516,4 +558,4 @@ class Regulator:
         return np.array([self.status, self.n_invalid, self.n_saturated, self.n_resets, self.hold,
                          self.phase, self.sv_level, self.sv_n, self.sv_grow,
                          self.sv_timer, self.sv_dwell, self.n_supervisor, self.sv_slot, self.sv_flag, self.sv_over,
-                         self.sv_skip, self.sv_pending, self.sv_rail], np.uint32)
+                         self.sv_skip, self.sv_pending, self.sv_rail, self.sv_probe], np.uint32)

@@ -80,12 +80,13 @@ typedef struct {{
     {R} xh[{dm['N']}]; {R} xv[{dm['NT']}]; {R} xc[{dm['NT']}]; {R} xf[{dm['NF']}];
     {R} bank_r[{dm['NBANK']}]; {R} bank_v[{dm['NBANK']}]; {R} psi[{dm['NQ']}];
     {R} theta[{dm['NQ']}]; {R} D[{dm['NQ']}]; {R} U[{dm['NU']}];
-    {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; {R} sv_sy; {R} sv_s0; {R} sv_prev;
+    {R} r; {R} p_r; {R} yq; {R} u; {R} vf_s; {R} sv_sy; {R} sv_s0; {R} sv_prev; {R} sv_avg; {R} sv_ref;
     {R} theta_snap[{3 * dm['NQ']}];
     int head_r; int head_v; uint32_t status; int adapt;
     uint32_t n_invalid; uint32_t n_saturated; uint32_t n_resets; uint32_t hold; uint32_t phase;
     uint32_t sv_level; uint32_t sv_n; uint32_t sv_grow; uint32_t sv_timer; uint32_t sv_dwell;
     uint32_t n_supervisor; uint32_t sv_slot; uint32_t sv_flag; uint32_t sv_over; uint32_t sv_skip; uint32_t sv_pending; uint32_t sv_rail;
+    uint32_t sv_probe;
     {"uint32_t n_qsat;" if R == "int32_t" else ""}
 }} {name}_t;
 void {name}_init({name}_t *s);
@@ -218,7 +219,8 @@ class CRegulator:
         s = self.s
         return (np.frombuffer(self.ffi.buffer(s, nbytes), self.t), (s.head_r, s.head_v),
                 (s.status, s.n_invalid, s.n_saturated, s.n_resets, s.hold, s.phase, s.sv_level, s.sv_n,
-                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending, s.sv_rail)
+                 s.sv_grow, s.sv_timer, s.sv_dwell, s.n_supervisor, s.sv_slot, s.sv_flag, s.sv_over, s.sv_skip, s.sv_pending, s.sv_rail,
+                 s.sv_probe)
                 + ((s.n_qsat,) if self.q31 else ()))
 
     def set_adaptation(self, on):
@@ -288,7 +290,8 @@ def _hexbits(x):
 # The real-typed fields of NAME_t, in declaration order (they are contiguous: one type, no
 # padding), with the reference's state() key each corresponds to.
 STATUS_FIELDS = ("status", "n_invalid", "n_saturated", "n_resets", "hold", "phase", "sv_level", "sv_n",
-                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over", "sv_skip", "sv_pending", "sv_rail")
+                 "sv_grow", "sv_timer", "sv_dwell", "n_supervisor", "sv_slot", "sv_flag", "sv_over", "sv_skip", "sv_pending", "sv_rail",
+                 "sv_probe")
 LAYOUT = ("xh", "xv", "xc", "xf", "bank_r", "bank_v", "psi", "theta", "D", "U", "r", "p_r", "yq", "u", "vf_s",
           "sv_sums", "theta_snap")
 
@@ -297,7 +300,7 @@ def state_sizes(dm):
     """Elements of each LAYOUT field, from the header's dimensions."""
     return {"xh": dm["N"], "xv": dm["NT"], "xc": dm["NT"], "xf": dm["NF"], "bank_r": dm["NBANK"],
             "bank_v": dm["NBANK"], "psi": dm["NQ"], "theta": dm["NQ"], "D": dm["NQ"], "U": dm["NU"],
-            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1, "sv_sums": 3, "theta_snap": 3 * dm["NQ"]}
+            "r": 1, "p_r": 1, "yq": 1, "u": 1, "vf_s": 1, "sv_sums": 5, "theta_snap": 3 * dm["NQ"]}
 
 
 def ref_row(ref, sizes, t):
@@ -313,9 +316,9 @@ def ref_row(ref, sizes, t):
         parts.append(a)
         if len(a) < sizes[k]:  # C pads empty arrays to one element
             parts.append(np.zeros(sizes[k] - len(a), t))
-    # r, p_r, yq, u, vf_s and sv_sums, one element each but sv_sums' three
+    # r, p_r, yq, u, vf_s and sv_sums, one element each but sv_sums' five
     parts.append(np.array([ref.r, ref.bank_r.p if ref.bank_r.kind == "laguerre" else 0.0, ref.yq, ref.u,
-                           ref.vf_s, ref.sv_sy, ref.sv_s0, ref.sv_prev], t))
+                           ref.vf_s, ref.sv_sy, ref.sv_s0, ref.sv_prev, ref.sv_avg, ref.sv_ref], t))
     parts.append(ref.theta_snap.ravel())
     return np.concatenate(parts), ref.status_fields()
 

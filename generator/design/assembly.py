@@ -256,6 +256,10 @@ P0_PER_THETA2 = 20.0
 P0_AUTO_RANGE = (1e-6, 1e10)
 
 
+#: The supervisor's running average of its windows' power spans at least this many windows.
+SV_AVG_MIN_WINDOWS = 4
+
+
 #: The tone sets the supervisor's bound is taken over: the design tones together, and single
 #: tones at this many frequencies spread over their range.
 SUPERVISOR_SINGLE_TONES = 8
@@ -294,7 +298,18 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     kappa = ratio * 10 ** (s["margin_db"] / 10)
     noise = sigma if sigma > 0 else 1e-6 * ylim
     dwell = max(1, int(np.ceil(s["dwell_s"] * pl.fs / window)))
+    # probation's running average spans SV_AVG_MIN_WINDOWS windows, two periods of the lowest
+    # design tone and one beat of the closest two (over shorter spans their windows' power
+    # swings by several dB), at most half a dwell, so that the start's reference is taken
+    # within the start's probation
+    span = max(SV_AVG_MIN_WINDOWS * window, 2.0 * pl.fs / min(tones))
+    if len(tones) > 1:
+        gaps = np.diff(np.sort(np.asarray(tones, float)))
+        if np.min(gaps) > 0:
+            span = max(span, pl.fs / np.min(gaps))
+    avg_windows = int(max(1, min(np.ceil(span / window), dwell // 2)))
     return {"window": window, "kappa": kappa, "floor": kappa * window * noise ** 2,
+            "avg": 1.0 / avg_windows, "avg_windows": avg_windows,
             "growth": 10 ** (s["growth_db"] / 10), "growth_windows": int(s["growth_windows"]),
             "theta_watch": s["theta_factor"] * max(th_max, 1e-6), "ratio_windows": int(s["ratio_windows"]),
             "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * np.log10(ratio)}

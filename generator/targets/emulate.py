@@ -9,12 +9,14 @@ import struct
 
 import numpy as np
 
-#: the bytes of NAME_t's integer fields after its reals: head_r, head_v, status, adapt, then 17
-#: counters (docs/firmware.md)
-INT_BYTES = 21 * 4
 from elftools.elf.elffile import ELFFile
 
+from ..codegen.verify import STATUS_FIELDS
 from ..errors import YkgenError
+
+#: the bytes of NAME_t's integer fields after its reals: head_r, head_v, status, adapt, then
+#: the other status fields' counters (docs/firmware.md)
+INT_BYTES = (3 + len(STATUS_FIELDS)) * 4
 
 STACK_TOP = 0x2F000000
 STACK_SIZE = 0x10000
@@ -276,5 +278,5 @@ class TargetRegulator:
     def raw_state(self, nbytes):
         raw = self.emu.read("ykh_state", nbytes + INT_BYTES + (4 if self.q31 else 0))
         vec = np.frombuffer(raw[:nbytes], self.t)
-        ints = struct.unpack_from("<iiIi" + "I" * (18 if self.q31 else 17), raw, nbytes)
+        ints = struct.unpack_from("<iiIi" + "I" * (len(STATUS_FIELDS) - 1 + self.q31), raw, nbytes)
         return vec, ints[:2], ints[2:3] + ints[4:]
