@@ -353,7 +353,8 @@ def test_generate_unwritable_and_no_partial_output(tmp_path):
 def test_precision_the_design_cannot_stand(tmp_path):
     """A plant pair at |z| = 1 - 2e-8, barely moved by an expensive control: float32 rounding
     puts a T12 pole outside the unit circle. float32 is refused with exit 2 and nothing
-    written; float64 stands it."""
+    written; float64 stands it. The tone sits on the pair's resonance (15.9 Hz): anywhere else
+    it is more than 80 dB below that peak, which is refused on its own."""
     design = tmp_path / "slow.toml"
     design.write_text("""name = "slow"
 [plant.secondary]
@@ -363,7 +364,7 @@ sample_rate_hz = 2000.0
 [central]
 control_weight = 1e8
 [youla]
-tones_hz = [50.0]
+tones_hz = [15.9155]
 n_q = 4
 """)
     out = tmp_path / "g"

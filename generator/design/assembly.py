@@ -152,6 +152,7 @@ def build(cfg, base=".", file=None, plant=None):
         if f >= 0.5 * pl.fs:
             raise YkgenError(f"tone {f:g} Hz is at or above the Nyquist frequency {0.5 * pl.fs:g} Hz", file,
                              "youla.tones_hz")
+    _check_tone_depth(pl.secondary, tones, file, given=y["tones_hz"] is not None)
     fc = float(np.sqrt(min(tones) * max(tones)))  # the bases' "auto": the tones' geometric mean
     pole = y["laguerre_pole"]
     if pole == cfgmod.AUTO:
@@ -368,6 +369,29 @@ def _check_rates(cfg, pl, file):
         if t < n * pl.dt:
             raise YkgenError(f"must be at least {n} sample period{'s' if n > 1 else ''} ({n * pl.dt * 1e3:g} ms), "
                              f"got {t:g} s", file, key)
+
+
+#: A design tone where the secondary path's gain is more than this far below its peak is
+#: refused. Cancelling it takes commands that many times larger, relative to the disturbance,
+#: than at the peak, and theta's own variation as it adapts then reaches the sensor through
+#: the peak, amplified by the same ratio: in the random-plant family (docs/plant.md) the one
+#: plant beyond it (111 dB) ended with its residual above open loop and two tones not
+#: cancelled, while the deepest tones of the others (63 dB) are cancelled.
+MAX_TONE_DEPTH_DB = 80.0
+
+
+def _check_tone_depth(G, tones, file, given):
+    z = plantmod._grid(G)
+    peak = np.abs(plantmod._response(G, z))
+    i = int(np.argmax(peak))
+    f_peak = abs(np.angle(z[i])) / (2 * np.pi * G.dt)
+    depth = 20 * np.log10(peak[i] / np.abs(G.freqresp(list(tones))))
+    j = int(np.argmax(depth))
+    if depth[j] > MAX_TONE_DEPTH_DB:
+        which = "" if given else f" (of the default design tones {list(tones)})"
+        raise YkgenError(f"the secondary path's gain at the tone {tones[j]:g} Hz{which} is {depth[j]:.0f} dB below its "
+                         f"peak at {f_peak:.1f} Hz (at most {MAX_TONE_DEPTH_DB:g} dB): the adaptation cannot cancel it "
+                         f"without ringing the path's peak; leave that tone out", file, "youla.tones_hz")
 
 
 def default_tones(pl):
