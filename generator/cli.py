@@ -613,6 +613,16 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+def _one_blas_thread():
+    """One BLAS thread for the command: ykgen's matrices are small (order 128 at most), where a
+    threaded BLAS gains nothing, and on a busy machine its spinning threads made `ykgen design`
+    at order 100 take several times as long (benchmarks/bench_order.py --busy)."""
+    import numpy  # noqa: F401  (the limit applies to the BLAS libraries already loaded)
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     import os
@@ -628,7 +638,8 @@ def main(argv=None):
     except ValueError:  # not the main thread (an embedding program): leave its handler alone
         pass
     try:
-        return args.func(args)
+        with _one_blas_thread():
+            return args.func(args)
     except YkgenError as e:
         print(f"ykgen: error: {e}", file=sys.stderr)
         return 2

@@ -357,3 +357,21 @@ def test_a_removed_current_directory_is_one_line(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 2
     assert p.stderr.strip() == "ykgen: error: the current directory no longer exists; cd to an existing one"
+
+
+def test_a_command_runs_its_blas_on_one_thread(monkeypatch, capsys):
+    """Whatever threading the caller's BLAS has (two threads here), a command runs with one:
+    the matrices are small, and on a busy machine threads cost several times the work."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+    import ykgen.cli as cli
+    seen = []
+
+    def record(args):
+        seen.extend(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+        return 0
+    monkeypatch.setattr(cli, "cmd_design", record)
+    with threadpool_limits(limits=2, user_api="blas"):
+        outside = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        assert cli.main(["design", "strut"]) == 0
+    assert outside and max(outside) == 2
+    assert seen and set(seen) == {1}
