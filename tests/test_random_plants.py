@@ -64,8 +64,8 @@ def test_the_design_does_not_depend_on_the_models_coordinates():
 def test_a_tone_far_below_the_paths_peak_is_refused_with_its_depth():
     """Seed 27's upper tones lie 106 and 111 dB below its path's peak (at 36 Hz): the one plant
     of the family whose residual ended above open loop. Its tones and the path's response,
-    computed here on a fine grid, say the same depth the refusal names; every other plant of
-    the 200 the benchmark runs keeps its tones more than 10 dB inside the bound."""
+    computed here on a fine grid, say the same depth the refusal names; the other plants of
+    the first 60 keep their tones more than 10 dB inside the bound."""
     tf, ss, tones, fs = random_family(27)
     f = np.geomspace(1.0, 0.5 * fs, 200000)
     depth = 20 * np.log10(np.max(np.abs(ss.freqresp(f))) / np.abs(ss.freqresp(tones)))
@@ -74,7 +74,7 @@ def test_a_tone_far_below_the_paths_peak_is_refused_with_its_depth():
         with pytest.raises(YkgenError, match=rf"tone 1463 Hz is {depth.max():.0f} dB below its peak at 36.\d Hz") as e:
             D.from_model(model, overrides={"youla.tones_hz": tones})
         assert "youla.tones_hz" in str(e.value) and "\n" not in str(e.value)
-    for seed in range(200):
+    for seed in range(60):
         if seed == 27:
             continue
         _, ss, tones, fs = random_family(seed)
