@@ -889,7 +889,7 @@ class QRegulator:
         supervisor_window_end(self, over, grew, 0)
 
     def _act(self):
-        supervisor_step(self)
+        supervisor_step(self, 0)
 
     def _theta_rollback(self):
         self.th = self.theta_snap[self.sv_slot].copy()

@@ -112,11 +112,11 @@ def supervisor_rail_window(reg, zero):
 SV_PROBATION_DWELLS = 4
 
 
-def supervisor_step(reg):
+def supervisor_step(reg, zero):
     """The supervisor's step on the last window's verdict (docs/robustness.md), for the float
     and the q31 references alike: the control flow is the same, and only theta's rollback,
     zeroing and restart (``reg._theta_rollback()``, ``reg._theta_zero()``,
-    ``reg._theta_restart()``) depend on the working type."""
+    ``reg._theta_restart()``) depend on the working type; ``zero`` is 0 in it."""
     verdict, reg.sv_pending = reg.sv_pending, SV_NONE
     if verdict == SV_BAD or verdict == SV_DIVERGING:
         reg.sv_timer = 0
@@ -136,6 +136,9 @@ def supervisor_step(reg):
                 reg.status |= STATUS_SV_ROLLBACK
             else:
                 reg._theta_zero()
+                # the running average starts again with the fallback's first window: at the
+                # re-arm it is the central loop alone's, not the windows that called for it
+                reg.sv_avg = zero
                 reg.status |= STATUS_SV_FALLBACK
         return
     if verdict == SV_NEUTRAL:
@@ -431,7 +434,7 @@ class Regulator:
 
     def _act(self):
         """The supervisor's step on the last window's verdict, at the next window's first sample."""
-        supervisor_step(self)
+        supervisor_step(self, self.t(0.0))
 
     def _theta_rollback(self):
         self.theta = self.theta_snap[self.sv_slot].copy()
