@@ -36,7 +36,8 @@ def pages(root=ROOT):
 NUM = r"[-+]?\d+(?:[ ,]\d{3})*(?:\.\d+)?(?:e[-+]?\d+)?"
 TAG = re.compile(rf"(?P<num>{NUM})(?P<gap>[^<\s]{{0,3}})<!--f:(?P<src>[\w-]+)(?::(?P<path>[\w.-]+))?-->")
 BLOCK = re.compile(r"<!--out:(?P<src>[\w-]+)-->\n\n(?P<body>(?:(?: {4}.*)?\n)+)")
-TOKEN = re.compile(NUM)
+# a number, not the digits of a name (case2, x0.95, rv32imac): those are text, compared as such
+TOKEN = re.compile(rf"(?<![A-Za-z_]){NUM}")
 
 
 # -- the sources: each returns (printed text, JSON document) ----------------------------------

@@ -16,6 +16,9 @@ def test_the_rule_is_one_unit_of_the_last_digit():
     assert not F.line_agrees("| 35, 70 | -32.47 dB |", "| 35, 70 | -32.47 dB at |")
     assert F.line_agrees("a 1 / 2", "a 1 / 2 / 3 b", prefix=True)
     assert not F.line_agrees("a 1 / 2", "a 1 / 5 / 3 b", prefix=True)
+    # the digits of a name are text: case2 is not case1 give or take one unit
+    assert not F.line_agrees("scenario case2 (strut):", "scenario case1 (strut):")
+    assert F.line_agrees("x0.95 on rv32imac: 1.5 dB", "x0.95 on rv32imac: 1.54 dB")
 
 
 def test_tags_and_blocks_are_found_and_a_disagreement_is_reported(tmp_path):
