@@ -65,6 +65,13 @@ def chain(name, tmp, verify=False):
                                    "white": p["tests"]["white"], "independent": p["tests"]["independent"],
                                    "max_gain_error_db": p["frequency"]["max_gain_error_db"],
                                    "band_hz": p["frequency"]["band_hz"]}
+    # the primary path again with N4SID's own poles, to show what the refinement does
+    unref = tmp / f"{name}_unrefined.toml"
+    _quiet(["identify", str(recs["secondary"]), "--primary", str(recs["primary"]), "-o", str(unref), "--like", name,
+            "--no-refine", "--report", str(tmp / f"{name}-page-unrefined")])
+    page = json.loads((tmp / f"{name}-page-unrefined" / "identify.json").read_text())
+    doc["unrefined"] = {p["path"]: {"fit_percent": p["fit_percent"], "white": p["tests"]["white"],
+                                    "whiteness_p": p["tests"]["whiteness_p"]} for p in page["paths"]}
     doc["identified"] = _simulate(str(ident), tmp, name)
     doc["true_model"] = _simulate(name, tmp)
     doc["worst_shortfall_db"] = max(a - b for s in doc["identified"]
@@ -118,6 +125,9 @@ def report(doc):
             lines.append(f"  {p}: order {v['order']}, held-out fit {v['fit_percent']:.1f} %, residuals white "
                          f"{'yes' if v['white'] else 'no'}, independent of the input {'yes' if v['independent'] else 'no'}, "
                          f"gain within {v['max_gain_error_db']:.2f} dB of H1 over {v['band_hz'][0]:.1f}-{v['band_hz'][1]:.1f} Hz")
+        for p, v in d.get("unrefined", {}).items():
+            lines.append(f"  {p} with N4SID's poles (--no-refine): held-out fit {v['fit_percent']:.1f} %, residuals white "
+                         f"{'yes' if v['white'] else 'no'}")
         for sc in d["identified"]:
             pairs = ", ".join(f"{a:.2f} (true model {b:.2f})" for a, b in zip(d["identified"][sc], d["true_model"][sc]))
             lines.append(f"  {sc} on the true plant, 20 lg(On/Off) dB: {pairs}")

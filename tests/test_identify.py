@@ -35,6 +35,31 @@ def test_noise_free_record_gives_the_model_to_rounding(seed):
     assert r.fit_percent > 99.999999
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_refinement_moves_poles_started_off_to_the_true_ones(seed):
+    """The prediction-error refinement alone, from poles 2 % off in radius and angle (as far as
+    N4SID's are on a slow mode): a noise-free record, so the true poles are the one minimum."""
+    from ykgen.identification import estimate
+    G = random_stable(8, seed)
+    u = X.chirp(FS, 4.0, f0=1.0, periods=2).u
+    y = S.filter_ss(G, u)
+    lam = np.linalg.eigvals(G.A)
+    off = (1.0 - (1.0 - np.abs(lam)) * 1.02) * np.exp(1j * np.angle(lam) * 0.98)
+    A0 = np.zeros((8, 8))
+    pairs = off[off.imag > 0]
+    for i, z in enumerate(pairs):
+        A0[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[z.real, z.imag], [-z.imag, z.real]]
+    for j, z in enumerate(off[np.abs(off.imag) == 0].real):
+        A0[2 * pairs.size + j, 2 * pairs.size + j] = z
+    start = estimate.Model(A0, np.ones(8), np.ones(8), 0.0, 1 / FS, 8, 0, np.zeros(1), {}, "given")
+    m, c0, c1 = estimate.refine(start, u, y)
+    assert m.refined and c1 < 1e-12 * c0
+    got = np.sort_complex(np.linalg.eigvals(m.A))
+    want = np.sort_complex(lam)
+    assert np.max(np.abs(got - want)) < 1e-7, np.abs(got - want)
+    assert _gain_error(m, G) < 1e-5
+
+
 def _noisy(G, seed, seconds=4.096, snr_db=40.0, coloured=False):
     rng = np.random.default_rng(seed)
     u = X.prbs(FS, seconds, register=11).u
@@ -290,9 +315,11 @@ def test_strut_from_its_chirp_experiment_designs_within_3_db(figure_source):
     for sc, got in d["identified"].items():
         for a, b in zip(got, d["true_model"][sc]):
             assert a < b + 3.0 and a < -20.0, (sc, got, d["true_model"][sc])
-    sec = d["paths"]["secondary"]
-    assert sec["fit_percent"] >= 90.0 and sec["white"] and sec["independent"]
-    assert d["paths"]["primary"]["fit_percent"] >= 90.0
+    for path in ("secondary", "primary"):
+        p = d["paths"][path]
+        assert p["fit_percent"] >= 90.0 and p["white"] and p["independent"], (path, p)
+    # what the page says the refinement is for: N4SID's own slow poles leave coloured residuals
+    assert not d["unrefined"]["primary"]["white"]
 
 
 def _compile_excitation(directory, name):

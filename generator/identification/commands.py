@@ -31,6 +31,8 @@ def add_parsers(sub, command):
                    help="the model order (default: chosen by Akaike's criterion up to --max-order)")
     s.add_argument("--max-order", type=int, default=40, metavar="N",
                    help="the largest order tried when --order is not given (default: 40)")
+    s.add_argument("--no-refine", action="store_true",
+                   help="keep N4SID's poles (default: refine them by minimizing the simulated output's error)")
     s.add_argument("--reduce", type=int, metavar="N",
                    help="reduce the identified model to N states by balanced truncation (needs slycot)")
     s.add_argument("--feedthrough", action="store_true",
@@ -109,7 +111,7 @@ def cmd_identify(args):
     results = []
     for path, rec in recs:
         r = I.identify(rec, path, args.order, args.max_order, args.reduce, args.feedthrough and path == "secondary",
-                       args.holdout)
+                       args.holdout, refine=not args.no_refine)
         print("\n".join(I.summary(r)))
         results.append(r)
     name = args.name or output.default_name(args.output_file)

@@ -12,6 +12,8 @@ it lets D be held at zero: a sampled plant with a hold and a computation delay h
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
+import scipy.optimize
 import scipy.signal
 
 from ..errors import YkgenError
@@ -35,6 +37,7 @@ class Model:
     aic: dict                      # order -> Akaike's criterion on the estimation data
     chosen_by: str                 # "aic" or "given"
     notes: list = field(default_factory=list)
+    refined: bool = False          # the poles moved from N4SID's by refine()
 
     def freqresp(self, f_hz):
         from ..design.plant import frequency_response
@@ -176,6 +179,153 @@ def _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough):
     return m
 
 
+#: the refinement's iterations at the most (each one Jacobian; it usually stops in 5 to 20)
+REFINE_MAX_EVALUATIONS = 60
+#: it stops when a step lowers the sum of squares by less than this fraction
+REFINE_FTOL = 1e-5
+#: directions of the regressors' Gram matrix below this fraction of its largest eigenvalue
+#: are left out (they are rounding)
+GRAM_RCOND = 1e-13
+
+
+def _modal_poles(A):
+    """A's eigenvalues as (complex ones with positive imaginary part, real ones)."""
+    lam = np.linalg.eigvals(A)
+    tol = 1e-10 * max(1.0, float(np.max(np.abs(lam))))
+    pairs = lam[lam.imag > tol]
+    real = lam[np.abs(lam.imag) <= tol].real
+    return pairs, real
+
+
+class _OutputError:
+    """The output error of a model with the given poles, B, x0 (and D) by least squares, as a
+    function of the poles (variable projection, Golub and Pereyra): each pole pair is a
+    second-order section 1 / (1 - 2 r cos(t) z^-1 + r^2 z^-2) and each real pole a first-order
+    one, whose outputs for u and whose free responses span every model with those poles. The
+    parameters are atanh(r) and t per pair and atanh(lambda) per real pole, so that every
+    step stays stable. The Jacobian is Kaufman's: the derivative of the fitted output, projected
+    off the span of the regressors; each section's derivative is its fitted output filtered once
+    more by its own denominator."""
+
+    def __init__(self, u, y, n_pairs, feedthrough):
+        self.u, self.y, self.k, self.feedthrough = u, y, n_pairs, feedthrough
+        self.imp = np.zeros(u.shape[0])
+        self.imp[0] = 1.0
+        self._at = None
+
+    def poles(self, p):
+        k = self.k
+        return np.tanh(p[:k]), p[k:2 * k], np.tanh(p[2 * k:])
+
+    def _solve(self, p):
+        if self._at is not None and np.array_equal(self._at[0], p):
+            return self._at[1]
+        r, t, lam = self.poles(p)
+        u, N = self.u, self.u.shape[0]
+        cols, dens = [], []
+        for ri, ti in zip(r, t):
+            a = np.array([1.0, -2.0 * ri * np.cos(ti), ri * ri])
+            x = scipy.signal.lfilter([0.0, 1.0], a, u)
+            h = scipy.signal.lfilter([1.0], a, self.imp)
+            cols += [x, np.concatenate([[0.0], x[:-1]]), h, np.concatenate([[0.0], h[:-1]])]
+            dens.append(a)
+        for li in lam:
+            a = np.array([1.0, -li])
+            cols += [scipy.signal.lfilter([0.0, 1.0], a, u), scipy.signal.lfilter([1.0], a, self.imp)]
+            dens.append(a)
+        if self.feedthrough:
+            cols.append(u)
+        R = np.column_stack(cols)
+        scale = np.linalg.norm(R, axis=0)
+        scale[scale == 0] = 1.0
+        Rs = R / scale
+        # the span of the regressors from their Gram matrix (a tenth of a QR's time on records
+        # of 10^4 samples), without the directions that add nothing to it, and one step of
+        # refinement of the least-squares solution for the accuracy the squared condition loses
+        w, V = np.linalg.eigh(Rs.T @ Rs)
+        keep = w > w[-1] * GRAM_RCOND
+        Uq = (Rs @ V[:, keep]) / np.sqrt(w[keep])
+        G_inv = (V[:, keep] / w[keep]) @ V[:, keep].T
+        th = G_inv @ (Rs.T @ self.y)
+        th += G_inv @ (Rs.T @ (self.y - Rs @ th))
+        fitted = Rs @ th
+        theta = th / scale
+        self._at = (p.copy(), (R, theta, Uq, dens, fitted))
+        return self._at[1]
+
+    def residual(self, p):
+        return self.y - self._solve(p)[4]
+
+    def jacobian(self, p):
+        R, theta, Uq, dens, _ = self._solve(p)
+        r, t, lam = self.poles(p)
+        k, N = self.k, self.u.shape[0]
+        J = np.empty((N, p.shape[0]))
+        for i, a in enumerate(dens):
+            if i < k:
+                sec = R[:, 4 * i:4 * i + 4] @ theta[4 * i:4 * i + 4]
+                w = scipy.signal.lfilter([0.0, 1.0], a, sec)          # d sec / d a1 = -w
+                w2 = np.concatenate([[0.0], w[:-1]])                   # d sec / d a2 = -w2
+                ri, ti = r[i], t[i]
+                # a1 = -2 r cos t, a2 = r^2, r = tanh(p): the fitted output's derivative
+                J[:, i] = -(-w * (-2.0 * np.cos(ti)) - w2 * (2.0 * ri)) * (1.0 - ri * ri)
+                J[:, k + i] = -(-w * (2.0 * ri * np.sin(ti)))
+            else:
+                j = 4 * k + 2 * (i - k)
+                sec = R[:, j:j + 2] @ theta[j:j + 2]
+                w = scipy.signal.lfilter([0.0, 1.0], a, sec)           # d sec / d lambda
+                J[:, 2 * k + (i - k)] = -w * (1.0 - lam[i - k] ** 2)
+        return J - Uq @ (Uq.T @ J)
+
+
+def refine(model, u, y, feedthrough=False):
+    """The model's poles moved to minimize the simulated output's error on (u, y), from N4SID's
+    as the start (the prediction-error refinement of MATLAB's ``ssest``; for an output-error
+    model the prediction error is the simulation error), by scipy's least_squares; then B and D
+    by least squares as for N4SID's own poles. Returns (the refined Model, cost before, cost
+    after); the model unchanged if the refinement does not lower the cost."""
+    pairs, real = _modal_poles(model.A)
+    if pairs.size * 2 + real.size != model.order:
+        return model, None, None
+    # no pole slower than ten records: a slower one is a trend the record cannot tell from
+    # an integrator, and at 1 the model would be one
+    rmax = 1.0 - 0.1 / u.shape[0]
+    hi = np.arctanh(rmax)
+    k = pairs.size
+    p0 = np.concatenate([np.arctanh(np.minimum(np.abs(pairs), rmax)), np.angle(pairs),
+                         np.arctanh(np.clip(real, -rmax, rmax))])
+    lo_b = np.concatenate([np.full(k, -hi), np.full(k, -np.inf), np.full(real.size, -hi)])
+    hi_b = np.concatenate([np.full(k, hi), np.full(k, np.inf), np.full(real.size, hi)])
+    p0 = np.clip(p0, np.nextafter(lo_b, 0), np.nextafter(hi_b, 0))
+    oe = _OutputError(u, y, k, feedthrough)
+    c0 = float(np.sum(oe.residual(p0) ** 2))
+    try:
+        sol = scipy.optimize.least_squares(oe.residual, p0, jac=oe.jacobian, bounds=(lo_b, hi_b), method="trf",
+                                           x_scale="jac", ftol=REFINE_FTOL, max_nfev=REFINE_MAX_EVALUATIONS)
+    except (np.linalg.LinAlgError, ValueError):
+        return model, c0, c0
+    c1 = float(np.sum(oe.residual(sol.x) ** 2))
+    if not np.isfinite(c1) or c1 >= c0:
+        return model, c0, c0
+    r, t, lam = oe.poles(sol.x)
+    n = model.order
+    A = np.zeros((n, n))
+    C = np.zeros(n)
+    for i, (ri, ti) in enumerate(zip(r, t)):
+        sg, om = ri * np.cos(ti), ri * np.sin(ti)
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[sg, om], [-om, sg]]
+        C[2 * i] = 1.0
+    for j, li in enumerate(lam):
+        A[2 * r.size + j, 2 * r.size + j] = li
+        C[2 * r.size + j] = 1.0
+    B, _, D, _ = fit_bd(A, C, u, y, feedthrough)
+    out = Model(A, B, C, D, model.dt, n, model.block_rows, model.singular_values, model.aic, model.chosen_by,
+                list(model.notes), refined=True)
+    out.notes.append(f"poles refined by minimizing the simulated output's error (prediction-error method, "
+                     f"{sol.nfev} evaluations): its sum of squares {c0:.4g} -> {c1:.4g} on the estimation data")
+    return out, c0, c1
+
+
 def reduce(model, order):
     """Discrete-time balanced truncation to ``order`` states (slycot's AB09AD, square-root
     method, dico = 'D'); D is kept. Returns (reduced Model, the error bound 2 x the sum of the
@@ -195,6 +345,6 @@ def reduce(model, order):
     hsv = np.asarray(hsv)
     bound = 2.0 * float(np.sum(hsv[nr:]))
     r = Model(np.asarray(Ar)[:nr, :nr], np.asarray(Br)[:nr, 0], np.asarray(Cr)[0, :nr], model.D, model.dt, int(nr),
-              model.block_rows, model.singular_values, model.aic, model.chosen_by, list(model.notes))
+              model.block_rows, model.singular_values, model.aic, model.chosen_by, list(model.notes), model.refined)
     r.notes.append(f"reduced from order {n} to {nr} by balanced truncation: |G - G_r| at most {bound:.3g}")
     return r, bound, hsv

@@ -31,7 +31,7 @@ class Result:
 
 
 def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, feedthrough=False,
-             holdout=HOLDOUT, block_rows=None):
+             holdout=HOLDOUT, block_rows=None, refine=True):
     if not 0.0 < holdout < 1.0:
         raise YkgenError(f"--holdout must be between 0 and 1, got {holdout:g}")
     if order is not None and order < 1:
@@ -51,6 +51,8 @@ def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, fe
         raise YkgenError(f"'{rec.source}': the held-out part has {rec.n - split} samples; the residual tests need "
                          f"at least {4 * validate.LAGS}: a larger --holdout or a longer record")
     m = estimate.n4sid(u_e, y_e, rec.fs, order, max_order, block_rows, feedthrough)
+    if refine:
+        m, _, _ = estimate.refine(m, u_e, y_e, feedthrough)
     reduction = None
     if reduce_to is not None:
         full = m.order

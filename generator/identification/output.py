@@ -80,8 +80,9 @@ def design_text(results, name, command, like=None):
                   f"output '{rec.output_name}')"]
         lines += [f"#   {n}" for n in rec.notes]
         how = "Akaike's criterion" if m.chosen_by == "aic" else "given"
-        lines.append(f"#   method: N4SID (nfoursid, {m.block_rows} block rows) for A and C, B and D by least squares "
-                     f"on the output error; order {m.order} ({how})")
+        lines.append(f"#   method: N4SID (nfoursid, {m.block_rows} block rows) for A and C"
+                     + (", its poles refined on the output error" if m.refined else "")
+                     + f", B and D by least squares on the output error; order {m.order} ({how})")
         lines += [f"#   {n}" for n in r.notes]
         lines.append(f"#   fit on the held-out {100 * (rec.n - r.split) / rec.n:.0f} %: {r.fit_percent:.1f} % "
                      f"(normalized RMS); residuals white: {'yes' if t['white'] else 'no'} (p = {t['whiteness_p']:.2g}), "
