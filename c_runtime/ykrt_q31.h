@@ -42,17 +42,24 @@ typedef char ykq_arithmetic_shift_check[((-1 >> 1) == -1 && ((int64_t)-3 >> 1) =
 
 /* The exact product of two values that fit in 32 bits. ARMv6-M (Cortex-M0/M0+) has only a
    32 x 32 -> 32 multiply, and the compiler's 64 x 64 multiply (__aeabi_lmul) costs about
-   40 cycles: four 16 x 16 partial products take a third of that. */
-#if defined(__ARM_ARCH_6M__) || defined(__ARM_ARCH_8M_BASE__)
+   40 cycles: four 16 x 16 partial products take a third of that. YKQ_MUL_16X16 selects the
+   same on any core (the tests check it against exact products on the host). */
+#if defined(__ARM_ARCH_6M__) || defined(__ARM_ARCH_8M_BASE__) || defined(YKQ_MUL_16X16)
 static inline int64_t ykq_mul32(int32_t a, int32_t b)
 {
-    const uint32_t al = (uint32_t)a & 0xFFFFu;
-    const uint32_t bl = (uint32_t)b & 0xFFFFu;
-    /* the high halves, sign-extended without a right shift of a negative value */
-    const int32_t ah = (int32_t)(((uint32_t)a >> 16) ^ 0x8000u) - 0x8000;
-    const int32_t bh = (int32_t)(((uint32_t)b >> 16) ^ 0x8000u) - 0x8000;
-    const int64_t mid = (int64_t)(ah * (int32_t)bl) + (int32_t)al * bh;
-    return (int64_t)(((uint64_t)(int64_t)(ah * bh) << 32) + ((uint64_t)mid << 16) + al * bl);
+    /* signed halves: a = ah 2^16 + al with al in [-2^15, 2^15) and ah in [-2^15, 2^15], so
+       that every partial product and their middle sum fit in 32 bits (the sum reaches -2^31
+       at the most); ah is a / 2^16 rounded half up */
+    const int32_t al = (int32_t)(((uint32_t)a & 0xFFFFu) ^ 0x8000u) - 0x8000;
+    const int32_t bl = (int32_t)(((uint32_t)b & 0xFFFFu) ^ 0x8000u) - 0x8000;
+    const int32_t ah = ((a >> 15) + 1) >> 1;
+    const int32_t bh = ((b >> 15) + 1) >> 1;
+    const int32_t mid = (int32_t)((uint32_t)(ah * bl) + (uint32_t)(al * bh));
+    const int32_t p = al * bl;
+    const uint32_t ms = (uint32_t)mid << 16;
+    const uint32_t lo = ms + (uint32_t)p;
+    const uint32_t hi = (uint32_t)(ah * bh) + (uint32_t)(mid >> 16) + (uint32_t)(p >> 31) + (lo < ms);
+    return (int64_t)(((uint64_t)hi << 32) | lo);
 }
 #define YKQ_MUL(a, b) ykq_mul32((int32_t)(a), (int32_t)(b))
 #else

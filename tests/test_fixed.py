@@ -3,6 +3,7 @@ instead of wrap-around; the formats against runs they were not chosen from; bad 
 import fcntl
 import pickle
 import subprocess
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -282,6 +283,51 @@ def test_no_undefined_behaviour_under_sanitizers(qdesign, tmp_path):
     assert "runtime error" not in p.stderr
     n_qsat, status = map(int, p.stdout.split())
     assert n_qsat > 0 and status & fixed.STATUS_Q_SATURATED   # the run did reach the formats' limits
+
+
+MUL_16X16 = r"""
+#include <stdio.h>
+#define YKQ_FA 30
+#define YKQ_FK 30
+#define YKQ_F_U 30
+#define YKQ_F_PHI 30
+#define YKQ_F_F 30
+#define YKQ_F_D 30
+#define YKQ_F_G 30
+#define YKQ_F_BETA 30
+#define YKQ_MUL_16X16
+#include "ykrt_q31.h"
+int main(void)
+{
+    long a, b;
+    while (scanf("%ld %ld", &a, &b) == 2) {
+        printf("%lld\n", (long long)YKQ_MUL((int32_t)a, (int32_t)b));
+    }
+    return 0;
+}
+"""
+
+
+def test_the_sixteen_bit_product_is_exact(tmp_path):
+    """The product of Cortex-M0+ (four 16 x 16 partial products), forced on the host under
+    UndefinedBehaviorSanitizer, against Python's exact products: every pair of the values at
+    and next to the edges of 16 and 32 bits, and 100 000 random pairs."""
+    root = Path(__file__).resolve().parent.parent
+    (tmp_path / "m.c").write_text(MUL_16X16)
+    exe = tmp_path / "m"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                    "-I", str(root / "c_runtime"), str(tmp_path / "m.c"), "-o", str(exe)], check=True)
+    edges = sorted({v for e in (0, 1 << 15, 1 << 16, 1 << 31) for d in (-2, -1, 0, 1, 2) for v in (e + d, -e + d)
+                    if -(1 << 31) <= v < (1 << 31)})
+    rng = np.random.default_rng(5)
+    pairs = [(a, b) for a in edges for b in edges]
+    pairs += [tuple(map(int, p)) for p in rng.integers(-(1 << 31), 1 << 31, size=(100_000, 2))]
+    out = subprocess.run([str(exe)], input="\n".join(f"{a} {b}" for a, b in pairs), capture_output=True,
+                         text=True, check=True)
+    got = [int(v) for v in out.stdout.split()]
+    assert len(got) == len(pairs)
+    bad = [(a, b, g) for (a, b), g in zip(pairs, got) if g != a * b]
+    assert not bad, bad[:5]
 
 
 def test_a_random_plant_in_q31():
