@@ -49,16 +49,17 @@ static inline int64_t ykq_mul32(int32_t a, int32_t b)
 {
     /* signed halves: a = ah 2^16 + al with al in [-2^15, 2^15) and ah in [-2^15, 2^15], so
        that every partial product and their middle sum fit in 32 bits (the sum reaches -2^31
-       at the most); ah is a / 2^16 rounded half up */
+       at the most); ah is a's upper half, sign-extended without a right shift of a negative
+       value, plus the bit 15 that al borrowed */
     const int32_t al = (int32_t)(((uint32_t)a & 0xFFFFu) ^ 0x8000u) - 0x8000;
     const int32_t bl = (int32_t)(((uint32_t)b & 0xFFFFu) ^ 0x8000u) - 0x8000;
-    const int32_t ah = ((a >> 15) + 1) >> 1;
-    const int32_t bh = ((b >> 15) + 1) >> 1;
+    const int32_t ah = ((int32_t)(((uint32_t)a >> 16) ^ 0x8000u) - 0x8000) + (int32_t)(((uint32_t)a >> 15) & 1u);
+    const int32_t bh = ((int32_t)(((uint32_t)b >> 16) ^ 0x8000u) - 0x8000) + (int32_t)(((uint32_t)b >> 15) & 1u);
     const int32_t mid = (int32_t)((uint32_t)(ah * bl) + (uint32_t)(al * bh));
     const int32_t p = al * bl;
     const uint32_t ms = (uint32_t)mid << 16;
     const uint32_t lo = ms + (uint32_t)p;
-    const uint32_t hi = (uint32_t)(ah * bh) + (uint32_t)(mid >> 16) + (uint32_t)(p >> 31) + (lo < ms);
+    const uint32_t hi = (uint32_t)(ah * bh) + (uint32_t)(mid >> 16) - (uint32_t)(p < 0) + (uint32_t)(lo < ms);
     return (int64_t)(((uint64_t)hi << 32) | lo);
 }
 #define YKQ_MUL(a, b) ykq_mul32((int32_t)(a), (int32_t)(b))
