@@ -65,13 +65,8 @@ def chain(name, tmp, verify=False):
                                    "white": p["tests"]["white"], "independent": p["tests"]["independent"],
                                    "max_gain_error_db": p["frequency"]["max_gain_error_db"],
                                    "band_hz": p["frequency"]["band_hz"]}
-    # the primary path again with N4SID's own poles, to show what the refinement does
-    unref = tmp / f"{name}_unrefined.toml"
-    _quiet(["identify", str(recs["secondary"]), "--primary", str(recs["primary"]), "-o", str(unref), "--like", name,
-            "--no-refine", "--report", str(tmp / f"{name}-page-unrefined")])
-    page = json.loads((tmp / f"{name}-page-unrefined" / "identify.json").read_text())
-    doc["unrefined"] = {p["path"]: {"fit_percent": p["fit_percent"], "white": p["tests"]["white"],
-                                    "whiteness_p": p["tests"]["whiteness_p"]} for p in page["paths"]}
+    # what the refinement did: the validation of N4SID's own poles, from the same run
+    doc["unrefined"] = {p["path"]: p["unrefined"] for p in page["paths"] if p.get("unrefined")}
     doc["identified"] = _simulate(str(ident), tmp, name)
     doc["true_model"] = _simulate(name, tmp)
     doc["worst_shortfall_db"] = max(a - b for s in doc["identified"]

@@ -28,6 +28,7 @@ class Result:
     reduction: dict = None    # {"from": n, "bound": b, "hsv": [...]}
     ysim: np.ndarray = None   # the held-out simulated output
     notes: list = field(default_factory=list)
+    unrefined: dict = None    # N4SID's poles alone, before the refinement: held-out fit and tests
 
 
 def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, feedthrough=False,
@@ -51,8 +52,14 @@ def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, fe
         raise YkgenError(f"'{rec.source}': the held-out part has {rec.n - split} samples; the residual tests need "
                          f"at least {4 * validate.LAGS}: a larger --holdout or a longer record")
     m = estimate.n4sid(u_e, y_e, rec.fs, order, max_order, block_rows, feedthrough)
+    unrefined = None
     if refine:
+        fit0, ysim0 = validate.fit_percent(m, u_v, y_v)
+        t0 = validate.residual_tests(y_v - ysim0, u_v)
         m, _, _ = estimate.refine(m, u_e, y_e, feedthrough)
+        if m.refined:
+            unrefined = {"fit_percent": fit0, "white": t0["white"], "whiteness_p": t0["whiteness_p"],
+                         "independent": t0["independent"], "independence_p": t0["independence_p"]}
     reduction = None
     if reduce_to is not None:
         full = m.order
@@ -66,7 +73,7 @@ def identify(rec, path="secondary", order=None, max_order=40, reduce_to=None, fe
     fit_e, _ = validate.fit_percent(m, u_e, y_e)
     tests = validate.residual_tests(y_v - ysim, u_v)
     freq = validate.frequency_check(m, rec.u, rec.y, rec.fs)
-    return Result(path, rec, m, fit_v, fit_e, tests, freq, split, reduction, ysim, list(m.notes))
+    return Result(path, rec, m, fit_v, fit_e, tests, freq, split, reduction, ysim, list(m.notes), unrefined)
 
 
 def summary(r):
@@ -97,6 +104,10 @@ def summary(r):
                  f"{t['auto_outside_band']} of {t['lags']} lags outside the band), "
                  f"independent of the input {'yes' if t['independent'] else 'no'} (p = {t['independence_p']:.2g}, "
                  f"{t['cross_outside_band']} of {2 * t['lags'] + 1} lags outside)")
+    if r.unrefined:
+        u0 = r.unrefined
+        lines.append(f"  with N4SID's poles alone: fit {u0['fit_percent']:.1f} %, residuals white "
+                     f"{'yes' if u0['white'] else 'no'} (p = {u0['whiteness_p']:.2g})")
     if r.fit_percent < GOOD_FIT_PERCENT:
         lines.append(f"  WARNING: the held-out fit is below {GOOD_FIT_PERCENT:g} %: check the excitation, the order "
                      "and the validation page before designing from this model")

@@ -95,7 +95,7 @@ def write_page(out, results):
             doc["paths"].append({"path": p, "record": r.record.source, "order": r.model.order,
                                  "fit_percent": r.fit_percent, "fit_estimation_percent": r.fit_estimation_percent,
                                  "tests": t, "frequency": f, "notes": r.record.notes + r.notes,
-                                 "reduction": r.reduction})
+                                 "reduction": r.reduction, "unrefined": r.unrefined})
         (tmp / "identify.html").write_text("<!doctype html><meta charset=utf-8><title>ykgen identify</title>"
                                            "<body style='font-family:sans-serif;max-width:1000px'>"
                                            + "\n".join(body) + "</body>")
