@@ -659,5 +659,18 @@ def main(argv=None):
             signal.signal(signal.SIGTERM, previous)
 
 
+def console(argv=None):
+    """The ``ykgen`` command: main(), and on SIGTERM, once every cleanup has run, an exit that
+    skips the interpreter's finalization. Torn down in the middle of a computation, a
+    library's native thread can crash it (a fatal error and SIGABRT in place of status 143)."""
+    rc = main(argv)
+    if rc == 143:
+        import os
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())
