@@ -249,30 +249,30 @@ class _OutputError:
         th = G_inv @ (Rs.T @ self.y)
         th += G_inv @ (Rs.T @ (self.y - Rs @ th))
         fitted = Rs @ th
-        theta = th / scale
-        self._at = (p.copy(), (R, theta, Uq, dens, fitted))
+        self._at = (p.copy(), (R, th / scale, Uq, dens, fitted))
         return self._at[1]
 
     def residual(self, p):
         return self.y - self._solve(p)[4]
 
     def jacobian(self, p):
-        R, theta, Uq, dens, _ = self._solve(p)
+        R, coef, Uq, dens, _ = self._solve(p)
         r, t, lam = self.poles(p)
         k, N = self.k, self.u.shape[0]
         J = np.empty((N, p.shape[0]))
         for i, a in enumerate(dens):
             if i < k:
-                sec = R[:, 4 * i:4 * i + 4] @ theta[4 * i:4 * i + 4]
+                sec = R[:, 4 * i:4 * i + 4] @ coef[4 * i:4 * i + 4]
                 w = scipy.signal.lfilter([0.0, 1.0], a, sec)          # d sec / d a1 = -w
                 w2 = np.concatenate([[0.0], w[:-1]])                   # d sec / d a2 = -w2
                 ri, ti = r[i], t[i]
-                # a1 = -2 r cos t, a2 = r^2, r = tanh(p): the fitted output's derivative
-                J[:, i] = -(-w * (-2.0 * np.cos(ti)) - w2 * (2.0 * ri)) * (1.0 - ri * ri)
-                J[:, k + i] = -(-w * (2.0 * ri * np.sin(ti)))
+                # a1 = -2 r cos t, a2 = r^2, r = tanh(p); the residual's derivative is the
+                # fitted output's with the opposite sign
+                J[:, i] = -(2.0 * np.cos(ti) * w - 2.0 * ri * w2) * (1.0 - ri * ri)
+                J[:, k + i] = 2.0 * ri * np.sin(ti) * w
             else:
                 j = 4 * k + 2 * (i - k)
-                sec = R[:, j:j + 2] @ theta[j:j + 2]
+                sec = R[:, j:j + 2] @ coef[j:j + 2]
                 w = scipy.signal.lfilter([0.0, 1.0], a, sec)           # d sec / d lambda
                 J[:, 2 * k + (i - k)] = -w * (1.0 - lam[i - k] ** 2)
         return J - Uq @ (Uq.T @ J)
