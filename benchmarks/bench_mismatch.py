@@ -58,6 +58,7 @@ def measure(design, precision=None, mismatches=None, central=True, unsupervised=
                          "attenuation_db": [-s["attenuation_db"] for s in segs],
                          "min_tone_suppression_db": [s["min_tone_suppression_db"] for s in segs],
                          "supervisor_actions": int(getattr(reg, "n_supervisor", 0)),
+                         "final_level": int(reg.sv_level) if hasattr(reg, "sv_level") else 0,
                          "worst_window_over_central_db": worst, "last_second_over_central_db": last,
                          "unsupervised_worst_window_over_central_db": worst_plain})
     return rows

@@ -104,8 +104,9 @@ def test_a_real_pole_near_z_minus_one_is_not_a_mode_near_nyquist():
 
 
 def test_the_window_leaves_the_snapshot_off_the_sample_that_acts():
-    """theta's snapshot takes the n_q samples before a window's last; the window's first is
-    where the last verdict acts (and may move theta), so a window needs n_q + 2 samples."""
-    with pytest.raises(Exception, match="at least n_q \\+ 2 = 12 samples, got 11"):
-        D.load_design("strut", {"supervisor.window_s": 11 / 2000})
-    D.load_design("strut", {"supervisor.window_s": 12 / 2000})
+    """theta's snapshot takes the n_q samples before a window's last; the window's first three
+    are where the last window's verdict is made and acted on (which may move theta), so a
+    window needs n_q + 4 samples."""
+    with pytest.raises(Exception, match="at least n_q \\+ 4 = 14 samples, got 13"):
+        D.load_design("strut", {"supervisor.window_s": 13 / 2000})
+    D.load_design("strut", {"supervisor.window_s": 14 / 2000})

@@ -27,7 +27,8 @@ import numpy as np
 from ..design.assembly import coefficients, linear_matrix
 from ..errors import YkgenError
 from .reference import (STATUS_INVALID_INPUT, STATUS_SATURATED, STATUS_THETA_RESET, SV_ARMED, SV_NONE,
-                        supervisor_rail_window, supervisor_step, supervisor_window_end)
+                        supervisor_counts, supervisor_rail_window, supervisor_stage, supervisor_step,
+                        supervisor_verdict, supervisor_window_end)
 
 #: a word beyond the signal's format was clipped (sticky, like the others)
 STATUS_Q_SATURATED = 0x40
@@ -876,20 +877,26 @@ class QRegulator:
     def update(self, y):
         self.update_word(self.measurement_word(y))
 
-    def _supervise(self):
+    def _supervisor_stage(self):
+        """The supervisor's stage of this sample, as reference.Regulator's, on words."""
         P = self.P
-        sy = self.sv_sy
-        if self.sv_skip == 0:
-            # between the last average and this window's power: no saturation
-            self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + rnd(P["SV_AVG"] * (sy - self.sv_avg), P["F_kappa"])
-        over = sy > rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
-        over = over or (self.sv_probe > 0 and self.sv_ref > 0 and self.sv_avg > rnd(P["GROWTH"] * self.sv_ref, P["F_kappa"])
-                        and sy > P["FLOOR"])
-        grew = self.sv_sy > rnd(P["GROWTH"] * self.sv_prev, P["F_kappa"]) and self.sv_sy > P["FLOOR"]
-        supervisor_window_end(self, over, grew, 0)
-
-    def _act(self):
-        supervisor_step(self, 0)
+        stage = supervisor_stage(self, P["sv_window"])
+        if stage == "end":
+            sy = self.sv_sy
+            over = sy > rnd(P["KAPPA"] * self.sv_s0, P["F_kappa"]) + P["FLOOR"]
+            grew = sy > rnd(P["GROWTH"] * self.sv_prev, P["F_kappa"]) and sy > P["FLOOR"]
+            supervisor_window_end(self, over, grew, 0)
+        elif stage == "counts":
+            sy = self.sv_prev
+            if self.sv_skip == 0:
+                # between the last average and this window's power: no saturation
+                self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + rnd(P["SV_AVG"] * (sy - self.sv_avg), P["F_kappa"])
+            supervisor_counts(self, self.sv_probe > 0 and self.sv_ref > 0
+                              and self.sv_avg > rnd(P["GROWTH"] * self.sv_ref, P["F_kappa"]) and sy > P["FLOOR"])
+        elif stage == "verdict":
+            supervisor_verdict(self, 0)
+        elif stage == "step":
+            supervisor_step(self, 0)
 
     def _theta_rollback(self):
         self.th = self.theta_snap[self.sv_slot].copy()
@@ -1006,10 +1013,7 @@ class QRegulator:
                 self.theta_snap[(self.sv_slot + 2) % 3, i] = th
                 if th > P["THETA_WATCH"] or th < -P["THETA_WATCH"]:
                     self.sv_flag = 1
-            if self.sv_n == P["sv_window"]:
-                self._supervise()
-            elif self.sv_n == 1 and self.sv_pending:
-                self._act()
+            self._supervisor_stage()
         # 3. advance the states
         self.xf = self.advance(P["fz"], self.xf, [eps])
         self.bank_adv(self.bank_r)

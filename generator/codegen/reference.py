@@ -66,13 +66,36 @@ def _rows_dot(M, x):
     return acc
 
 
+#: sv_pending after the window's end: this + the first tests' bits (1 over the ratio bound,
+#: 2 grown); then SV_VERDICT_DUE until the verdict replaces it
+SV_TESTS_DUE = 8
+SV_VERDICT_DUE = 16
+
+
 def supervisor_window_end(reg, over, grew, zero):
-    """A window's verdict, once its two tests are known (``over``: the residual above one of its
-    bounds; ``grew``: its power grew), for the float and the q31 references alike; ``zero`` is 0
-    in the working type."""
-    reg.sv_over = reg.sv_over + 1 if over else 0
+    """The window's last sample, once its ratio test (``over``) and growth test (``grew``) are
+    known, for the float and the q31 references alike (``zero`` is 0 in the working type): the
+    window's power kept in sv_prev, the sums restarted. The rest of a window's end is spread
+    over the next window's first three samples (supervisor_counts, supervisor_verdict,
+    supervisor_step), so that no sample carries much of it."""
+    reg.sv_prev = reg.sv_sy
+    reg.sv_sy = reg.sv_s0 = zero
+    reg.sv_n = 0
+    reg.sv_pending = SV_TESTS_DUE + (1 if over else 0) + (2 if grew else 0)
+
+
+def supervisor_counts(reg, probation_over):
+    """The next window's first sample: the counts of windows over a bound and of windows that
+    grew, from the window-end tests and probation's test (``probation_over``)."""
+    bits = reg.sv_pending
+    reg.sv_over = reg.sv_over + 1 if (bits & 1 or probation_over) else 0
+    reg.sv_grow = reg.sv_grow + 1 if bits & 2 else 0
+    reg.sv_pending = SV_VERDICT_DUE
+
+
+def supervisor_verdict(reg, zero):
+    """The next window's second sample: the window's verdict, acted on at the third."""
     bad = reg.sv_over >= reg.sv_ratio_windows
-    reg.sv_grow = reg.sv_grow + 1 if grew else 0
     diverging = reg.sv_grow >= reg.sv_grow_windows
     neutral = reg.sv_skip > 0
     if neutral:
@@ -90,12 +113,23 @@ def supervisor_window_end(reg, over, grew, zero):
     bad = bad or reg.sv_flag != 0
     reg.sv_flag = 0
     reg.sv_rail = 0
-    reg.sv_prev = reg.sv_sy
-    reg.sv_sy = reg.sv_s0 = zero
-    reg.sv_n = 0
-    # the verdict is acted on at the next window's first valid sample: the work of a window's
-    # end is split over two samples, which halves its worst sample's cost
     reg.sv_pending = (SV_DIVERGING if diverging else SV_BAD if bad else SV_NEUTRAL if neutral else SV_GOOD)
+
+
+def supervisor_stage(reg, window):
+    """Which of the supervisor's stages this valid sample runs (after its sums): 'end' at the
+    window's last, then 'counts', 'verdict' and 'step' at the next window's first three, or
+    None."""
+    n, p = reg.sv_n, reg.sv_pending
+    if n == window:
+        return "end"
+    if n == 1 and p >= SV_TESTS_DUE:
+        return "counts"
+    if n == 2 and p == SV_VERDICT_DUE:
+        return "verdict"
+    if n == 3 and p:
+        return "step"
+    return None
 
 
 def supervisor_rail_window(reg, zero):
@@ -413,28 +447,34 @@ class Regulator:
         else:
             self.u = u_raw
 
-    def _supervise(self):
-        """At the end of each window of valid samples (docs/robustness.md, "Supervisor")."""
-        # the residual above the central loop's, for ratio_windows windows in a row: one window
-        # is what an abrupt end of the disturbance costs while Q's output dies away; or grown
-        sy = self.sv_sy
-        if self.sv_skip == 0:
-            # the running average of the windows' power: tones that beat, or are slower than a
-            # window, make single windows swing by several dB
-            self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + self.sv_a * (sy - self.sv_avg)
-        over = sy > self.sv_kappa * self.sv_s0 + self.sv_floor
-        # on probation: the average more than growth_db above the reference measured for it
-        over = over or (self.sv_probe > 0 and self.sv_ref > 0 and self.sv_avg > self.sv_growth * self.sv_ref
-                        and sy > self.sv_floor)
-        grew = self.sv_sy > self.sv_growth * self.sv_prev and self.sv_sy > self.sv_floor
-        supervisor_window_end(self, over, grew, self.t(0.0))
+    def _supervisor_stage(self):
+        """The supervisor's stage of this sample (supervisor_stage; docs/robustness.md,
+        "Supervisor")."""
+        stage = supervisor_stage(self, self.sv_window)
+        if stage == "end":
+            # the residual above the central loop's, for ratio_windows windows in a row: one
+            # window is what an abrupt end of the disturbance costs while Q's output dies away;
+            # or grown
+            sy = self.sv_sy
+            over = sy > self.sv_kappa * self.sv_s0 + self.sv_floor
+            grew = sy > self.sv_growth * self.sv_prev and sy > self.sv_floor
+            supervisor_window_end(self, over, grew, self.t(0.0))
+        elif stage == "counts":
+            sy = self.sv_prev
+            if self.sv_skip == 0:
+                # the running average of the windows' power: tones that beat, or are slower
+                # than a window, make single windows swing by several dB
+                self.sv_avg = sy if self.sv_avg == 0 else self.sv_avg + self.sv_a * (sy - self.sv_avg)
+            # on probation: the average more than growth_db above the reference measured for it
+            supervisor_counts(self, self.sv_probe > 0 and self.sv_ref > 0 and self.sv_avg > self.sv_growth * self.sv_ref
+                              and sy > self.sv_floor)
+        elif stage == "verdict":
+            supervisor_verdict(self, self.t(0.0))
+        elif stage == "step":
+            supervisor_step(self, self.t(0.0))
 
     def _rail_window(self):
         supervisor_rail_window(self, self.t(0.0))
-
-    def _act(self):
-        """The supervisor's step on the last window's verdict, at the next window's first sample."""
-        supervisor_step(self, self.t(0.0))
 
     def _theta_rollback(self):
         self.theta = self.theta_snap[self.sv_slot].copy()
@@ -525,10 +565,7 @@ class Regulator:
                 self.theta_snap[(self.sv_slot + 2) % 3, i] = self.theta[i]
                 if not (-self.sv_theta <= self.theta[i] <= self.sv_theta):
                     self.sv_flag = 1
-            if self.sv_n == self.sv_window:
-                self._supervise()
-            elif self.sv_n == 1 and self.sv_pending:
-                self._act()
+            self._supervisor_stage()
         # 3. advance the states
         self.xf = self.fz.advance(self.xf, [(self.fz_B, eps)])
         self.bank_r.advance()

@@ -279,10 +279,10 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     if window < 4:
         raise YkgenError(f"the window must hold at least 4 samples, got {window} at {pl.fs:g} Hz", file,
                          "supervisor.window_s")
-    if window < basis.n_q + 2:
-        # theta's snapshot takes the n_q samples before the window's last, and must not
-        # share the first one, where the last window's verdict is acted on
-        raise YkgenError(f"the window must hold at least n_q + 2 = {basis.n_q + 2} samples, got {window} at {pl.fs:g} Hz",
+    if window < basis.n_q + 4:
+        # theta's snapshot takes the n_q samples before the window's last, and must not share
+        # the first three, where the last window's verdict is made and acted on
+        raise YkgenError(f"the window must hold at least n_q + 4 = {basis.n_q + 4} samples, got {window} at {pl.fs:g} Hz",
                          file, "supervisor.window_s")
     if window > 100000:
         raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")
