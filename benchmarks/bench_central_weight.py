@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import ykgen  # noqa: F401  (first: it chooses NumPy's kernels, as the ykgen command does)
 import numpy as np
 
 from ykgen.design import assembly as D

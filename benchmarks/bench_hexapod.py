@@ -11,6 +11,7 @@ import argparse
 import json
 import time
 
+import ykgen  # noqa: F401  (first: it chooses NumPy's kernels, as the ykgen command does)
 import numpy as np
 
 from ykgen import config as cfgmod

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import time
 
+import ykgen  # noqa: F401  (first: it chooses NumPy's kernels, as the ykgen command does)
 import numpy as np
 
 from ykgen.design import assembly as D

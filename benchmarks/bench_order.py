@@ -15,6 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import ykgen  # noqa: F401  (first: it chooses NumPy's kernels, as the ykgen command does)
 import numpy as np
 
 from ykgen.design.plant import MAX_ORDER, random_stable

@@ -5,6 +5,7 @@ nothing."""
 import sys
 import time
 
+import ykgen  # noqa: F401  (first: it chooses NumPy's kernels, as the ykgen command does)
 import numpy as np
 
 from ykgen.design import assembly as D

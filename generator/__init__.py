@@ -6,6 +6,20 @@ The design math lives in small modules, each a set of pure functions on plain da
 ``simulate`` (scenarios and metrics), ``design`` (assembly from a design file).
 """
 
+import os
+import sys
+
 __version__ = "0.1.0"
+
+# NumPy computes exp, log, pow, arctan2 and their kin on float64 arrays with AVX-512 kernels
+# where the CPU has them and with the C library's elsewhere, and the two differ in the last
+# bit, which a design and a closed-loop run carry into different coefficients and figures.
+# So ykgen asks NumPy for its AVX-512-free kernels: the same files and figures on every
+# x86-64 machine. NumPy reads this once, when it is first imported; a caller that imported
+# it before ykgen keeps its own choice (ykgen.libm still gives the design's grids the C
+# library's bits). Names a NumPy version does not know are ignored by it.
+if "numpy" not in sys.modules:
+    os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX "
+                                                      "AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR")
 
 from .errors import YkgenError  # noqa: F401

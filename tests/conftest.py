@@ -5,6 +5,10 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+# before numpy: ykgen asks numpy for its AVX-512-free kernels (ykgen/__init__.py), so that the
+# figures the tests compare with the pages are the same bits on every x86-64 machine
+import ykgen  # noqa: E402,F401
+
 import fcntl  # noqa: E402
 import importlib.util  # noqa: E402
 import pickle  # noqa: E402

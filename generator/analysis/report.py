@@ -18,6 +18,7 @@ import numpy as np
 from . import simulate as sim
 from ..design import youla
 from ..errors import YkgenError
+from .. import libm
 
 #: The paper's Table 1 (sigma on, sigma off, 20 lg(On/Off)) per scenario segment.
 PAPER_TABLE1 = {
@@ -196,7 +197,7 @@ def _save(fig, path):
 
 
 def _freqs(d):
-    return np.geomspace(1.0, 0.5 * d.plant.fs * 0.999, 1200)
+    return libm.geomspace(1.0, 0.5 * d.plant.fs * 0.999, 1200)
 
 
 #: The unit of the primary path's source where the built-in plant's model says it (the strut:

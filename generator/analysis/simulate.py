@@ -78,6 +78,7 @@ class Fault:
 
 
 from ..config import FAULT_KINDS  # noqa: E402,F401  (one list for the file check and the simulator)
+from .. import libm
 
 BUILTIN = {
     "case1": ([[35.0, 70.0, 105.0]], 10.0, "the paper's case one: 35, 70 and 105 Hz"),
@@ -220,7 +221,7 @@ def true_secondary(design, sc):
     mm = sc.mismatch or {}
     A, B, C = G.A, G.B, G.C
     if mm.get("extra_mode_hz", 0.0) > 0.0:
-        f = np.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, 2000)
+        f = libm.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, 2000)
         peak = float(np.max(np.abs(G.freqresp(f))))
         wn, zeta = 2 * np.pi * mm["extra_mode_hz"], mm["extra_mode_damping"]
         z = np.exp(complex(-zeta * wn, wn * np.sqrt(1 - zeta ** 2)) * G.dt)

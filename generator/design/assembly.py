@@ -1,6 +1,7 @@
 """Assembly: from a checked design dict (config.validate) to a Design, and from a Design to
 the coefficient set that the reference step and the C code share (float64, before rounding
 to the working type)."""
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -14,6 +15,7 @@ from . import plant as plantmod
 from . import youla
 from ..errors import YkgenError, did_you_mean
 from .realization import DENSE_REMEDY, modal_form
+from .. import libm
 
 EXAMPLES = {
     "strut": "the built-in piezo-actuated active-passive isolation strut at 2 kHz (default)",
@@ -156,7 +158,7 @@ def build(cfg, base=".", file=None, plant=None):
     fc = float(np.sqrt(min(tones) * max(tones)))  # the bases' "auto": the tones' geometric mean
     pole = y["laguerre_pole"]
     if pole == cfgmod.AUTO:
-        pole = float(np.exp(-2 * np.pi * fc * pl.dt))
+        pole = math.exp(-2 * np.pi * fc * pl.dt)
     try:
         kb = kc = fk = 0.0
         if y["basis"] == "kautz" and kautz_per_tone(y["kautz_frequency_hz"], tones):
@@ -242,7 +244,7 @@ def tone_set_thetas(G, cen, basis, Fz, tones):
     uncertainty check take."""
     sets = [list(tones)]
     if len(tones) > 1:
-        sets += [[x] for x in np.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
+        sets += [[x] for x in libm.geomspace(min(tones), max(tones), SUPERVISOR_SINGLE_TONES)]
     return [youla.theta_star(G, cen, basis, Fz, ts) if basis.n_q >= 2 * len(ts) else np.zeros(basis.n_q)
             for ts in sets]
 
@@ -286,7 +288,7 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
                          file, "supervisor.window_s")
     if window > 100000:
         raise YkgenError(f"the window must hold at most 100000 samples, got {window}", file, "supervisor.window_s")
-    f = np.geomspace(max(1e-3 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs * 10), 0.499 * pl.fs, 1500)
+    f = libm.geomspace(max(1e-3 * pl.fs, MIN_FREQUENCY_FRACTION * pl.fs * 10), 0.499 * pl.fs, 1500)
     # the T blocks do not depend on theta: one evaluation serves every tone set's S_Q
     T11, T12, T21, _ = youla.t_blocks(pl.secondary, cen, f)
     loop = T12 * T21 * Fz.freqresp(f)
@@ -313,7 +315,7 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
             "avg": 1.0 / avg_windows, "avg_windows": avg_windows,
             "growth": 10 ** (s["growth_db"] / 10), "growth_windows": int(s["growth_windows"]),
             "theta_watch": s["theta_factor"] * max(th_max, 1e-6), "ratio_windows": int(s["ratio_windows"]),
-            "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * np.log10(ratio)}
+            "dwell_windows": dwell, "dwell_max_windows": 16 * dwell, "ratio_db": 10 * math.log10(ratio)}
 
 
 #: The lowest frequency a design key may name, as a fraction of the sample rate: below it the
@@ -385,7 +387,7 @@ def _check_tone_depth(G, tones, file, given):
     peak = np.abs(plantmod._response(G, z))
     i = int(np.argmax(peak))
     f_peak = abs(np.angle(z[i])) / (2 * np.pi * G.dt)
-    depth = 20 * np.log10(peak[i] / np.abs(G.freqresp(list(tones))))
+    depth = libm.db(peak[i] / np.abs(G.freqresp(list(tones))))
     j = int(np.argmax(depth))
     if depth[j] > MAX_TONE_DEPTH_DB:
         which = "" if given else f" (of the default design tones {list(tones)})"

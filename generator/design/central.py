@@ -5,6 +5,7 @@ F = -K_lqr and the one-step *predictor* Kalman gain L_p. The observer is
     x^(k+1) = A~ x^(k) + B~ u(k) + L_p (y(k) - C~ x^(k)),
 which is the paper's eq. (5) with its L = -L_p.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,7 @@ import scipy.signal
 
 from ..errors import YkgenError
 from .plant import StateSpace
+from .. import libm
 
 
 @dataclass
@@ -50,7 +52,7 @@ def natural_frequency(plant, fmin=1.0):
     """The frequency where passive isolation amplifies most: the peak of the primary path's
     gain (the secondary path's when there is no primary path), below 0.4 fs."""
     ss = plant.primary if plant.primary is not None else plant.secondary
-    f = np.geomspace(fmin, 0.4 * plant.fs, 4000)
+    f = libm.geomspace(fmin, 0.4 * plant.fs, 4000)
     return float(f[np.argmax(np.abs(ss.freqresp(f)))])
 
 
@@ -82,7 +84,7 @@ def check_plant(ss, file=None):
 
 def _radius(time_constant_s, dt):
     """alpha = exp(-T/tau) of a prescribed degree of stability; 1 (none) without a tau."""
-    return 1.0 if time_constant_s is None else float(np.exp(-dt / time_constant_s))
+    return 1.0 if time_constant_s is None else math.exp(-dt / time_constant_s)
 
 
 def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weight=1.0,
@@ -106,7 +108,7 @@ def design_central(plant, ref_frequency_hz=None, ref_damping=0.05, control_weigh
     Atil = scipy.linalg.block_diag(G.A, ref.A)
     Btil = np.concatenate([G.B, np.zeros(nb)])
     Ctil = np.concatenate([G.C, ref.C])
-    f = np.geomspace(1.0, 0.5 * plant.fs, 3000)
+    f = libm.geomspace(1.0, 0.5 * plant.fs, 3000)
     gmax = float(np.max(np.abs(G.freqresp(f))))
     rho = control_weight * gmax ** 2
     Qx = np.outer(Ctil, Ctil)

@@ -5,6 +5,7 @@ A ``Plant`` holds plain numpy arrays. Builders: :func:`strut` (the physically de
 reference strut), :func:`gipsa` (the identified GIPSA-lab bench), :func:`from_tf` and
 :func:`from_ss` for user models.
 """
+import math
 import warnings
 from dataclasses import dataclass, field
 from importlib import resources
@@ -14,6 +15,7 @@ import scipy.linalg
 import scipy.signal
 
 from ..errors import YkgenError
+from .. import libm
 
 try:
     import tomllib
@@ -181,7 +183,7 @@ def _grid(ss):
     error shows most: the points z on the unit circle."""
     fs = 1.0 / ss.dt
     lam = np.linalg.eigvals(ss.A)
-    f = np.concatenate([np.geomspace(1e-5 * fs, 0.5 * fs, CONDITIONED_POINTS),
+    f = np.concatenate([libm.geomspace(1e-5 * fs, 0.5 * fs, CONDITIONED_POINTS),
                         np.abs(np.angle(lam[np.abs(lam) > 0])) * fs / (2 * np.pi)])
     return np.exp(2j * np.pi * f / fs)
 
@@ -308,7 +310,7 @@ def check_model(ss, what="model", file=None):
                          "ykgen designs for stable structures (give the model of the structure without "
                          "integrators or unstable modes)", file)
     with np.errstate(all="ignore"):
-        f = np.geomspace(1e-3 / ss.dt, 0.5 / ss.dt, 400)
+        f = libm.geomspace(1e-3 / ss.dt, 0.5 / ss.dt, 400)
         peak = float(np.max(np.abs(ss.freqresp(f))))
     if not (np.isfinite(peak) and 10.0 ** -MAX_EXPONENT < peak < 10.0 ** MAX_EXPONENT):
         raise YkgenError(f"{what}: its peak gain ({peak:.3g}) is beyond 1e+/-{MAX_EXPONENT}; rescale the "
@@ -620,7 +622,7 @@ def random_family(seed):
     fs = float(rng.choice([1000.0, 2000.0, 4000.0, 8000.0, 10000.0]))
     n_modes = order // 2
     while True:   # modes at least 3 % apart: nearly repeated ones have no modal realization
-        f_modes = np.sort(np.exp(rng.uniform(np.log(fs / 400), np.log(0.35 * fs), n_modes)))
+        f_modes = np.sort(libm.exp(rng.uniform(math.log(fs / 400), math.log(0.35 * fs), n_modes)))
         if n_modes < 2 or np.min(f_modes[1:] / f_modes[:-1]) > 1.03:
             break
     num, den = np.zeros(1), np.ones(1)
@@ -640,14 +642,14 @@ def random_family(seed):
     # badly scaled: a far-from-normal similarity (condition number 1e3), then the scaling below
     Q1, _ = np.linalg.qr(rng.standard_normal((order, order)))
     Q2, _ = np.linalg.qr(rng.standard_normal((order, order)))
-    T = Q1 @ np.diag(np.geomspace(1.0, 1e3, order)) @ Q2
+    T = Q1 @ np.diag(libm.geomspace(1.0, 1e3, order)) @ Q2
     Tinv = np.linalg.inv(T)
     A2, B2, C2 = Tinv @ A @ T, Tinv @ B, C @ T
     # every entry of B of magnitude 1e-4 (a diagonal state scaling), C then carries the gain
     sc = np.maximum(np.abs(B2), 1e-12 * np.max(np.abs(B2))) / 1e-4
     ss = StateSpace(A2 * sc[None, :] / sc[:, None], B2 / sc, C2 * sc, 1.0 / fs)
     lo, hi = 1.05 * f_modes[0], 0.3 * fs
-    grid = np.geomspace(lo, hi, 2000)
+    grid = libm.geomspace(lo, hi, 2000)
     g = np.abs(StateSpace(A, B, C, 1.0 / fs).freqresp(grid))
     ok = (g >= 0.1 * np.median(g))
     for f in f_modes:

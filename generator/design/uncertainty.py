@@ -23,6 +23,7 @@ from . import youla
 from ..analysis.mismatch import mismatched
 from ..errors import YkgenError
 from .plant import LIGHT_DAMPING
+from .. import libm
 
 #: the frequencies the modulus margin is taken over, as fractions of the sample rate
 MARGIN_POINTS = 3000
@@ -74,7 +75,7 @@ def check(design):
     from .assembly import tone_set_thetas
     thetas = [np.zeros(design.basis.n_q)] + tone_set_thetas(design.G, design.central, design.basis, design.Fz,
                                                             design.tones_hz)
-    f = np.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, MARGIN_POINTS)
+    f = libm.geomspace(1e-3 * design.plant.fs, 0.499 * design.plant.fs, MARGIN_POINTS)
 
     beta = design.basis.freqresp(np.exp(2j * np.pi * f * design.plant.dt))
     Fz = design.Fz.freqresp(f)

@@ -9,6 +9,7 @@ one-step-ahead fit that weighs high-frequency noise as much as the lightly dampe
 output-error refit is what the validation (the simulated output on held-out data) judges, and
 it lets D be held at zero: a sampled plant with a hold and a computation delay has none.
 """
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,7 @@ import scipy.optimize
 import scipy.signal
 
 from ..errors import YkgenError
+from .. import libm
 
 #: samples of estimation data per block row that N4SID's Hankel matrices need at the least
 SAMPLES_PER_BLOCK_ROW = 8
@@ -167,7 +169,7 @@ def _n4sid_rows(NFourSID, Utils, pd, u, y, fs, order, top, i, feedthrough):
         # below rounding every order fits alike: the floor lets the penalty pick the smallest
         var = max(float(err @ err) / N, 1e-24 * float(y @ y) / N)
         p = 3 * n + (1 if feedthrough else 0)   # A's n eigenvalues' worth, B, and the initial state
-        aic[n] = N * np.log(max(var, 1e-300)) + 2 * p
+        aic[n] = N * math.log(max(var, 1e-300)) + 2 * p
         fits[n] = (A, B, C, D, moved)
     if not fits:
         raise YkgenError("N4SID found no usable model in the record (every candidate order failed)")
@@ -290,10 +292,10 @@ def refine(model, u, y, feedthrough=False):
     # no pole slower than ten records: a slower one is a trend the record cannot tell from
     # an integrator, and at 1 the model would be one
     rmax = 1.0 - 0.1 / u.shape[0]
-    hi = np.arctanh(rmax)
+    hi = math.atanh(rmax)
     k = pairs.size
-    p0 = np.concatenate([np.arctanh(np.minimum(np.abs(pairs), rmax)), np.angle(pairs),
-                         np.arctanh(np.clip(real, -rmax, rmax))])
+    p0 = np.concatenate([libm.arctanh(np.minimum(np.abs(pairs), rmax)), np.angle(pairs),
+                         libm.arctanh(np.clip(real, -rmax, rmax))])
     lo_b = np.concatenate([np.full(k, -hi), np.full(k, -np.inf), np.full(real.size, -hi)])
     hi_b = np.concatenate([np.full(k, hi), np.full(k, np.inf), np.full(real.size, hi)])
     p0 = np.clip(p0, np.nextafter(lo_b, 0), np.nextafter(hi_b, 0))

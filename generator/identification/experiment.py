@@ -11,6 +11,7 @@ import numpy as np
 import scipy.signal
 
 from ..errors import YkgenError
+from .. import libm
 
 SIGNALS = ("chirp", "prbs", "noise")
 #: PRBS register lengths offered: scipy's maximum-length sequences, one period at most 2^20 - 1
@@ -128,7 +129,7 @@ def default_amplitude(design, path):
     ss = design.plant.secondary if path == "secondary" else design.plant.primary
     if ss is None:
         raise YkgenError(f"design '{design.name}' has no primary path to excite")
-    f = np.geomspace(0.5, 0.499 * design.plant.fs, 4000)
+    f = libm.geomspace(0.5, 0.499 * design.plant.fs, 4000)
     peak = float(np.max(np.abs(ss.freqresp(f))))
     a = 0.3 * sc.adc_full_scale / peak
     return min(a, 0.2 * design.saturation) if path == "secondary" else a

@@ -11,6 +11,7 @@ from ..design import plant as plantmod
 from ..design import youla
 from ..errors import YkgenError
 from . import hexapod
+from .. import libm
 
 N_CHANNELS = 6
 
@@ -139,7 +140,7 @@ def theta_sets(pd):
     theta for the same tones."""
     d0 = pd.channels[0]
     tones = list(d0.tones_hz)
-    sets = [tones] + ([[float(x)] for x in np.geomspace(min(tones), max(tones), designmod.SUPERVISOR_SINGLE_TONES)]
+    sets = [tones] + ([[float(x)] for x in libm.geomspace(min(tones), max(tones), designmod.SUPERVISOR_SINGLE_TONES)]
                       if len(tones) > 1 else [])
     per = {id(d): designmod.tone_set_thetas(d.G, d.central, d.basis, d.Fz, d.tones_hz) for d, _ in pd.groups}
     out = [("central", [np.zeros(d.basis.n_q) for d in pd.channels])]
