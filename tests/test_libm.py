@@ -88,3 +88,14 @@ def test_ykgen_asks_numpy_for_its_avx512_free_kernels():
     ours = _run("import ykgen\n" + code, disable=False)
     assert ours == _run(code, disable=True)
     assert ours != _run(code, disable=False)   # that NumPy's own choice differs here
+
+
+def test_a_setting_of_the_user_s_own_is_kept():
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES="")
+    r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(repr(os.environ['NPY_DISABLE_CPU_FEATURES']))"],
+                       capture_output=True, text=True, env=env, check=True)
+    assert r.stdout.strip() == "''"
+    env.pop("NPY_DISABLE_CPU_FEATURES")
+    r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(os.environ['NPY_DISABLE_CPU_FEATURES'])"],
+                       capture_output=True, text=True, env=env, check=True)
+    assert "AVX512F" in r.stdout.split() and "X86_V4" in r.stdout.split()
