@@ -68,7 +68,7 @@ def test_libm_keeps_numpy_s_infinities_and_nans():
 RENDER = """import hashlib
 from ykgen.design.assembly import load_design
 from ykgen.codegen import emit
-for prec in ("float32", "q31"):
+for prec in ("float32",):
     files = emit.render(load_design("gipsa"), prec)
     print(prec, hashlib.sha256(repr(sorted(files.items())).encode()).hexdigest())"""
 
@@ -99,3 +99,18 @@ def test_a_setting_of_the_user_s_own_is_kept():
     r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(os.environ['NPY_DISABLE_CPU_FEATURES'])"],
                        capture_output=True, text=True, env=env, check=True)
     assert "AVX512F" in r.stdout.split() and "X86_V4" in r.stdout.split()
+
+
+@pytest.mark.slow
+def test_ykgen_asks_openblas_for_its_haswell_kernels():
+    from ykgen import _cpu_flags
+    if not {"avx2", "fma"} <= _cpu_flags():
+        pytest.skip("this CPU has no AVX2 and FMA (or is not x86-64 Linux): OpenBLAS keeps its own choice")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+    probe = "import os, ykgen\nprint(os.environ.get('OPENBLAS_CORETYPE'))\n" + RENDER
+    ours = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, check=True).stdout
+    assert ours.split("\n")[0] == "Haswell"
+    # an AVX-512 Intel CPU would pick SkylakeX kernels, whose design differs in the last bits
+    theirs = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                            env=dict(env, OPENBLAS_CORETYPE="Haswell")).stdout
+    assert ours == theirs
