@@ -27,6 +27,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import ykgen  # noqa: F401  (before numpy: it chooses NumPy's kernels, as the ykgen command does)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -318,7 +318,7 @@ SCHEMA = {
     },
     "supervisor": {
         "enabled": (_bool, True),
-        "window_s": (_num(0, 10, lo_open=True), 0.05),
+        "window_s": (_num(0, 10, lo_open=True, auto=True), 0.05),
         "margin_db": (_num(0, 60), 6.0),
         "growth_db": (_num(0, 60, lo_open=True), 3.0),
         "growth_windows": (_num(1, 1000, integer=True), 3),

@@ -110,3 +110,7 @@ def test_the_window_leaves_the_snapshot_off_the_sample_that_acts():
     with pytest.raises(Exception, match="at least n_q \\+ 4 = 14 samples, got 13"):
         D.load_design("strut", {"supervisor.window_s": 13 / 2000})
     D.load_design("strut", {"supervisor.window_s": 14 / 2000})
+    # "auto" is that shortest window, for any n_q
+    for n_q in (10, 16):
+        d = D.load_design("strut", {"supervisor.window_s": "auto", "youla.n_q": n_q})
+        assert d.supervisor["window"] == n_q + 4

@@ -277,7 +277,8 @@ def supervisor_bounds(s, pl, cen, basis, Fz, tones, sigma, ylim, file=None):
     covers, times the margin. The floor keeps the sensor noise alone from counting."""
     if not s["enabled"]:
         return None
-    window = int(round(s["window_s"] * pl.fs))
+    # "auto": the shortest window the basis allows, n_q + 4 samples (below)
+    window = basis.n_q + 4 if s["window_s"] == cfgmod.AUTO else int(round(s["window_s"] * pl.fs))
     if window < 4:
         raise YkgenError(f"the window must hold at least 4 samples, got {window} at {pl.fs:g} Hz", file,
                          "supervisor.window_s")
