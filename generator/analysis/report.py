@@ -80,10 +80,15 @@ def _shorten(sc, segment_s):
     return s
 
 
-def _run(d, sc, precision, progress, label, regulator=None):
+def _run(d, sc, precision, progress, label, regulator=None, make=None):
+    """One run with the progress bar; ``make()`` gives each fresh regulator (the compiled C),
+    ``regulator`` the one of a single run (the reference's when neither is given)."""
     n = int(round(sc.duration_s * d.plant.fs))
+    if regulator is None and make is not None:
+        regulator = make()
     if sc.faults:
-        r = sim.fault_run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator)
+        r = sim.fault_run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator,
+                          make_regulator=make)
     else:
         r = sim.run(d, sc, precision, on_sample=progress.runner(label, n), regulator=regulator)
     r.metrics["precision"] = precision
@@ -572,11 +577,14 @@ def _build(d, out, segment_s, prog, bases, hinf, fixed_point=True):
         img("plant_pz.png", "Poles and zeros of the secondary path; right: zoom onto the lightly damped poles "
                             "near z = 1")]))
 
-    # the scenarios, float32 (the design's precision) first
+    # the scenarios, float32 (the design's precision) first. Every run is the generated C
+    # compiled on this host: the reference's bits (what `ykgen verify` proves), many times faster
+    from ..codegen.verify import compiled
+    make = compiled(d)
     runs = {}
     for name in sim.scenario_names(d):
         sc = _shorten(sim.scenario(d, name), segment_s)
-        r = _run(d, sc, d.precision, prog, f"{name} ({d.precision})")
+        r = _run(d, sc, d.precision, prog, f"{name} ({d.precision})", make=make)
         runs[name] = r
         doc["scenarios"][name] = r.metrics
     first = runs[sim.scenario_names(d)[0]]
@@ -630,7 +638,7 @@ def _build(d, out, segment_s, prog, bases, hinf, fixed_point=True):
         else:
             db = _with_basis(d, kind)
             r = _run(db, _shorten(sim.scenario(db, base_name), segment_s), d.precision, prog,
-                     f"{base_name}, basis {kind}")
+                     f"{base_name}, basis {kind}", make=compiled(db))
         s0 = r.metrics["segments"][0]
         doc["bases"][kind] = {"attenuation_db": s0["attenuation_db"], "max_abs_theta": r.metrics["max_abs_theta"],
                               "min_tone_suppression_db": s0["min_tone_suppression_db"],
@@ -647,16 +655,16 @@ def _build(d, out, segment_s, prog, bases, hinf, fixed_point=True):
 
     # float32 against float64, and the fixed-point regulator (docs/fixed-point.md) beside them
     other = "float64" if d.precision == "float32" else "float32"
-    from ..codegen.verify import compiled
-    q31 = compiled(d, "q31") if fixed_point else None   # the q31 C, bit-exact with its reference, and fast
+    make_other = compiled(d, other)
+    q31 = compiled(d, "q31") if fixed_point else None
     rows = []
     for name, r in runs.items():
         sc = _shorten(sim.scenario(d, name), segment_s)
-        r2 = _run(d, sc, other, prog, f"{name} ({other})")
+        r2 = _run(d, sc, other, prog, f"{name} ({other})", make=make_other)
         runs_p = [r.metrics, r2.metrics]
         doc["precisions"][name] = {d.precision: r.metrics, other: r2.metrics}
         if q31 is not None:
-            r3 = _run(d, sc, "q31", prog, f"{name} (q31)", regulator=q31())
+            r3 = _run(d, sc, "q31", prog, f"{name} (q31)", make=q31)
             doc["precisions"][name]["q31"] = r3.metrics
             runs_p.append(r3.metrics)
         for i, segs in enumerate(zip(*(m["segments"] for m in runs_p))):
