@@ -3,10 +3,11 @@
 NumPy dispatches exp, log, log10, pow and their kin on float64 arrays to AVX-512 kernels
 where the CPU has them, and to the C library elsewhere; the two differ in the last bit. A
 design is a chain of such results (a frequency grid, a peak found on it, a Riccati equation
-weighted by it), so one bit in a grid point became different coefficients in the generated C
-on two x86-64 machines. Everything that feeds a design or a simulation computes these
-functions here, element by element with the C library (Python's math module), which gives
-the same bits as NumPy on a CPU without AVX-512.
+weighted by it), so one bit in a grid point gives different coefficients in the generated C
+on two x86-64 machines. What feeds a design computes these functions here, element by element
+with the C library (Python's math module), which gives the same bits as NumPy on a CPU
+without AVX-512, whether or not NumPy was imported before ykgen; the rest relies on NumPy's
+AVX-512-free kernels, which ykgen asks for when it is imported first (ykgen/__init__.py).
 """
 import math
 
