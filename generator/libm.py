@@ -31,10 +31,6 @@ def exp(x):
     return _each(math.exp, np.exp, x)
 
 
-def log(x):
-    return _each(math.log, np.log, x)
-
-
 def log10(x):
     return _each(math.log10, np.log10, x)
 

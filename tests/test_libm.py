@@ -44,12 +44,12 @@ def test_libm_gives_numpy_s_bits_where_numpy_uses_the_c_library():
     code = f"""import numpy as np
 x = {X}
 ax = np.abs(x)
-print(np.exp(x).tobytes().hex()[:4000], np.log(ax).tobytes().hex(), np.log10(ax).tobytes().hex(),
+print(np.exp(x).tobytes().hex()[:4000], np.log10(ax).tobytes().hex(),
       np.arctanh(x / 41).tobytes().hex(), np.geomspace(0.5, 998.0, 4000).tobytes().hex(),
       np.geomspace(1.0, 1e3, 7).tobytes().hex())"""
     x = eval(X)
     ax = np.abs(x)
-    ours = " ".join([libm.exp(x).tobytes().hex()[:4000], libm.log(ax).tobytes().hex(), libm.log10(ax).tobytes().hex(),
+    ours = " ".join([libm.exp(x).tobytes().hex()[:4000], libm.log10(ax).tobytes().hex(),
                      libm.arctanh(x / 41).tobytes().hex(), libm.geomspace(0.5, 998.0, 4000).tobytes().hex(),
                      libm.geomspace(1.0, 1e3, 7).tobytes().hex()])
     assert _run(code, disable=True) == ours
@@ -57,7 +57,7 @@ print(np.exp(x).tobytes().hex()[:4000], np.log(ax).tobytes().hex(), np.log10(ax)
 
 def test_libm_keeps_numpy_s_infinities_and_nans():
     with np.errstate(all="ignore"):
-        assert libm.log(0.0) == -np.inf and np.isnan(libm.log(-1.0))
+        assert libm.log10(0.0) == -np.inf and np.isnan(libm.log10(-1.0))
         assert libm.exp(1000.0) == np.inf and libm.exp(-1000.0) == 0.0
         assert libm.arctanh(1.0) == np.inf and np.isnan(libm.arctanh(2.0))
         assert libm.log10(np.array([[1.0, 100.0]])).tolist() == [[0.0, 2.0]]
