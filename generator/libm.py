@@ -45,7 +45,7 @@ def arctanh(x):
 
 
 def geomspace(start, stop, num):
-    """libm.geomspace(start, stop, num) for positive scalars: the same arithmetic (log10 of the
+    """np.geomspace(start, stop, num) for positive scalars: the same arithmetic (log10 of the
     ends, a linspace, 10 to its powers, the ends set exactly), each power from the C library."""
     y = np.linspace(math.log10(start), math.log10(stop), int(num))
     out = _each(lambda v: math.pow(10.0, v), lambda v: np.power(10.0, v), y)

@@ -68,46 +68,62 @@ def test_libm_keeps_numpy_s_infinities_and_nans():
 RENDER = """import hashlib
 from ykgen.design.assembly import load_design
 from ykgen.codegen import emit
-for prec in ("float32",):
-    files = emit.render(load_design("gipsa"), prec)
-    print(prec, hashlib.sha256(repr(sorted(files.items())).encode()).hexdigest())"""
+for name in ("gipsa", "strut"):
+    files = emit.render(load_design(name), "float32")
+    print(name, hashlib.sha256(repr(sorted(files.items())).encode()).hexdigest())"""
+
+#: NumPy's elementary functions of float64, each result one unit in the last place up: what
+#: another CPU's kernels may give, on any CPU
+NUDGED = """import numpy as np
+def _nudge(f):
+    def g(*a, **k):
+        r = f(*a, **k)
+        if isinstance(r, (np.ndarray, np.floating)) and r.dtype == np.float64:
+            return np.nextafter(r, np.inf)
+        return r
+    return g
+for n in ("exp", "log", "log10", "power", "arctan2", "arctan", "arcsin", "arccos", "tan", "sinh", "cosh",
+          "expm1", "log1p", "arctanh", "cbrt", "geomspace", "logspace"):
+    setattr(np, n, _nudge(getattr(np, n)))
+"""
 
 
 @pytest.mark.slow
-def test_generated_files_do_not_depend_on_avx512():
-    if not _avx512_dispatch():
-        pytest.skip("this CPU has no AVX-512: NumPy's two paths cannot be compared here")
-    # numpy imported first keeps its AVX-512 kernels: the design's own functions must not care
-    assert _run("import numpy\n" + RENDER, disable=False) == _run(RENDER, disable=True)
+def test_generated_files_do_not_follow_numpy_s_last_bits():
+    ours = _run(RENDER, disable=True)
+    # NumPy imported before ykgen, its functions a bit off: the design computes its own
+    assert _run(NUDGED + RENDER, disable=True) == ours
+    if _avx512_dispatch():
+        # and with NumPy's real AVX-512 kernels, where this CPU has them
+        assert _run("import numpy\n" + RENDER, disable=False) == ours
 
 
-def test_ykgen_asks_numpy_for_its_avx512_free_kernels():
-    if not _avx512_dispatch():
-        pytest.skip("this CPU has no AVX-512: NumPy's two paths cannot be compared here")
-    code = f"import numpy as np\nprint(np.angle(np.exp(1j * {X})).tobytes().hex(), np.power({X}, 0.3).tobytes().hex())"
-    ours = _run("import ykgen\n" + code, disable=False)
-    assert ours == _run(code, disable=True)
-    assert ours != _run(code, disable=False)   # that NumPy's own choice differs here
-
-
-def test_a_setting_of_the_user_s_own_is_kept():
-    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES="")
-    r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(repr(os.environ['NPY_DISABLE_CPU_FEATURES']))"],
-                       capture_output=True, text=True, env=env, check=True)
-    assert r.stdout.strip() == "''"
-    env.pop("NPY_DISABLE_CPU_FEATURES")
+def test_ykgen_asks_numpy_for_its_avx512_free_kernels_and_keeps_a_setting_of_the_user_s():
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
     r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(os.environ['NPY_DISABLE_CPU_FEATURES'])"],
                        capture_output=True, text=True, env=env, check=True)
     assert "AVX512F" in r.stdout.split() and "X86_V4" in r.stdout.split()
+    r = subprocess.run([sys.executable, "-c", "import os, ykgen\nprint(repr(os.environ['NPY_DISABLE_CPU_FEATURES']))"],
+                       capture_output=True, text=True, env=dict(env, NPY_DISABLE_CPU_FEATURES=""), check=True)
+    assert r.stdout.strip() == "''"
+    if _avx512_dispatch():
+        # the request takes effect: NumPy's bits are those without its AVX-512 kernels, which
+        # differ from its own choice on this CPU
+        code = f"import numpy as np\nprint(np.angle(np.exp(1j * {X})).tobytes().hex(), np.power({X}, 0.3).tobytes().hex())"
+        ours = _run("import ykgen\n" + code, disable=False)
+        assert ours == _run(code, disable=True)
+        assert ours != _run(code, disable=False)
 
 
 @pytest.mark.slow
 def test_ykgen_asks_openblas_for_its_haswell_kernels():
     from ykgen import _cpu_flags
     if not {"avx2", "fma"} <= _cpu_flags():
+        # CI's x86-64 machines have both: .ci/run sets YKGEN_REQUIRE_FMA so that this runs there
+        assert not os.environ.get("YKGEN_REQUIRE_FMA"), "YKGEN_REQUIRE_FMA is set but /proc/cpuinfo has no avx2 and fma"
         pytest.skip("this CPU has no AVX2 and FMA (or is not x86-64 Linux): OpenBLAS keeps its own choice")
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
-    probe = "import os, ykgen\nprint(os.environ.get('OPENBLAS_CORETYPE'))\n" + RENDER
+    probe = "import os, ykgen\nprint(os.environ.get('OPENBLAS_CORETYPE'))\n" + RENDER.replace('"gipsa", "strut"', '"gipsa",')
     ours = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, check=True).stdout
     assert ours.split("\n")[0] == "Haswell"
     # an AVX-512 Intel CPU would pick SkylakeX kernels, whose design differs in the last bits
